@@ -1,6 +1,7 @@
 """sb3-aacher: AACHER (multi-actor multi-critic DDPG + HER) and DDPG+HER helpers for Stable-Baselines3."""
 
+from sb3_aacher.aacher import AACHER
 from sb3_aacher.exploration import RandomActionMixin, RandomEpsDDPG, with_random_actions
 
-__all__ = ["RandomActionMixin", "RandomEpsDDPG", "with_random_actions"]
+__all__ = ["AACHER", "RandomActionMixin", "RandomEpsDDPG", "with_random_actions"]
 __version__ = "0.1.0"

@@ -1,0 +1,279 @@
+"""AACHER: Averaged Actors and Critics with Hindsight Experience Replay."""
+
+from __future__ import annotations
+
+import numbers
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import TD3
+from stable_baselines3.common.base_class import maybe_make_env
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
+from torch.nn import functional as F
+
+from sb3_aacher.aacher.policies import AACHERPolicy, EnsembleActor, EnsembleCritic, MlpPolicy, MultiInputPolicy
+from sb3_aacher.exploration import RandomActionMixin, check_probability, resolve_action_noise
+
+SelfAACHER = TypeVar("SelfAACHER", bound="AACHER")
+
+
+def _check_count(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+        raise ValueError(f"{name}={value!r} must be an integer >= 1")
+    return int(value)
+
+
+def _check_spaces(env: Any) -> None:
+    """Raise a ``ValueError`` naming the space when AACHER cannot act in it."""
+    if env is None:
+        return
+    action_space = env.action_space
+    if not isinstance(action_space, spaces.Box):
+        raise ValueError(f"AACHER needs a continuous Box action space, got action_space={action_space!r}")
+    if not (np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))):
+        raise ValueError(f"AACHER needs finite action bounds, got action_space={action_space!r}")
+    if not isinstance(env.observation_space, spaces.Box | spaces.Dict):
+        raise ValueError(f"AACHER needs a Box or Dict observation space, got observation_space={env.observation_space!r}")
+
+
+class AACHER(RandomActionMixin, TD3):
+    """
+    AACHER: Averaged Actors and Critics with Hindsight Experience Replay.
+
+    DDPG with D actors and P critics, every network an independent MLP with its own Polyak-averaged target. Only the
+    outputs are averaged: the action is ``mu_avg(s) = (1/D) sum_i mu_i(s)``, the value ``Q_avg(s, a) = (1/P) sum_j Q_j``.
+    One TD loss is taken on ``Q_avg`` against ``r + gamma * Q'_avg(s', mu'_avg(s'))``; the actors minimise
+    ``-Q_avg(s, mu_avg(s)) + action_l2 * mean(mu_avg(s)^2)``. With ``n_actors=n_critics=1`` and ``action_l2=0`` it is
+    SB3's DDPG. Combine it with ``HerReplayBuffer`` for goal-conditioned tasks.
+
+    Paper: Aly, "Multi-actor multi-critic deep deterministic reinforcement learning with a novel Q-ensemble method"
+    (dissertation, chapter 4; the A{D}C{P} settings A10C10 and A20C20). Builds on SB3's TD3 (used DDPG-style: no policy
+    delay, no target smoothing) and on OpenAI baselines' DDPG+HER for the exploration, the action penalty and the
+    clipped target. Both ensembles are vectorised (:mod:`sb3_aacher.common.ensemble`): the cost of D and P members is
+    a few batched matrix products, not a Python loop.
+
+    :param policy: the policy model (``MlpPolicy`` or ``MultiInputPolicy``)
+    :param env: the environment to learn from (if registered in Gym, can be str)
+    :param learning_rate: Adam learning rate of actors and critics, constant or a schedule of the remaining progress
+    :param actor_learning_rate: actor learning rate; ``None`` uses ``learning_rate``
+    :param critic_learning_rate: critic learning rate; ``None`` uses ``learning_rate``
+    :param buffer_size: replay buffer size
+    :param learning_starts: steps of uniformly random actions before learning starts
+    :param batch_size: minibatch size of each gradient step
+    :param tau: soft update coefficient of the targets (baselines' ``polyak`` p is ``1 - tau``)
+    :param gamma: discount factor
+    :param train_freq: update the model every ``train_freq`` steps, or a tuple like ``(2, "episode")``
+    :param gradient_steps: gradient steps after each rollout (``-1``: as many as env steps collected)
+    :param n_actors: number of actors D
+    :param n_critics: number of critics P
+    :param action_l2: weight of the penalty on the squared (scaled) average action in the actor loss
+    :param clip_return: clip the TD target to ``[-1/(1-gamma), 0]``, valid for rewards in [-1, 0] as in HER tasks
+    :param noise_eps: std of the Gaussian exploration noise in the scaled action space; ``None`` for none (then
+        ``action_noise`` may be given instead)
+    :param random_eps: probability of a uniformly random exploration action, per env and step
+    :param action_noise: SB3 action noise, used only when ``noise_eps`` is ``None``
+    :param replay_buffer_class: replay buffer class (e.g. ``HerReplayBuffer``)
+    :param replay_buffer_kwargs: keyword arguments of the replay buffer
+    :param optimize_memory_usage: memory-efficient replay buffer variant
+    :param n_steps: n-step returns (only without a custom replay buffer class)
+    :param stats_window_size: episodes averaged for the rollout logs
+    :param tensorboard_log: tensorboard log folder
+    :param policy_kwargs: policy keywords (``net_arch``, ``activation_fn``, ``layer_norm``, ...)
+    :param verbose: verbosity level
+    :param seed: seed of the random generators
+    :param device: device of the networks (``"cpu"``, ``"cuda"``, ``"auto"``)
+    :param _init_setup_model: whether to build the networks at creation
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy,
+        "MultiInputPolicy": MultiInputPolicy,
+    }
+    policy: AACHERPolicy
+    actor: EnsembleActor
+    actor_target: EnsembleActor
+    critic: EnsembleCritic
+    critic_target: EnsembleCritic
+
+    def __init__(
+        self,
+        policy: str | type[AACHERPolicy],
+        env: GymEnv | str,
+        *,
+        learning_rate: float | Schedule = 1e-3,
+        actor_learning_rate: float | Schedule | None = None,
+        critic_learning_rate: float | Schedule | None = None,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 100,
+        batch_size: int = 256,
+        tau: float = 0.05,
+        gamma: float = 0.98,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        n_actors: int = 10,
+        n_critics: int = 10,
+        action_l2: float = 1.0,
+        clip_return: bool = False,
+        noise_eps: float | None = 0.2,
+        random_eps: float = 0.3,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        n_steps: int = 1,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        self.n_actors = _check_count("n_actors", n_actors)
+        self.n_critics = _check_count("n_critics", n_critics)
+        if isinstance(action_l2, bool) or not isinstance(action_l2, numbers.Real) or action_l2 < 0:
+            raise ValueError(f"{action_l2=} must be a number >= 0")
+        if not isinstance(clip_return, bool):
+            raise ValueError(f"{clip_return=} must be True or False")
+        self.action_l2 = float(action_l2)
+        self.clip_return = clip_return
+        self.random_eps = check_probability("random_eps", random_eps)
+        self.noise_eps = noise_eps
+        self.actor_learning_rate = actor_learning_rate
+        self.critic_learning_rate = critic_learning_rate
+
+        policy_kwargs = dict(policy_kwargs or {})
+        for key in ("n_actors", "n_critics"):
+            if key in policy_kwargs and policy_kwargs[key] != getattr(self, key):
+                raise ValueError(f"{key} is an AACHER argument: got {key}={getattr(self, key)} and policy_kwargs {key}={policy_kwargs[key]}")
+        policy_kwargs.update(n_actors=self.n_actors, n_critics=self.n_critics)
+        env = maybe_make_env(env, verbose)  # an env id is made here, so its spaces are checked before SB3's asserts
+        _check_spaces(env)
+
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            n_steps=n_steps,
+            policy_delay=1,
+            target_policy_noise=0.0,
+            target_noise_clip=0.0,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=False,
+        )
+        self.action_noise = resolve_action_noise(noise_eps, self.action_noise, self.action_space)
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        self.actor_lr_schedule = FloatSchedule(self.actor_learning_rate) if self.actor_learning_rate is not None else self.lr_schedule
+        self.critic_lr_schedule = (
+            FloatSchedule(self.critic_learning_rate) if self.critic_learning_rate is not None else self.lr_schedule
+        )
+
+    def _update_learning_rate(self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer) -> None:
+        actor_lr = self.actor_lr_schedule(self._current_progress_remaining)
+        critic_lr = self.critic_lr_schedule(self._current_progress_remaining)
+        self.logger.record("train/actor_learning_rate", actor_lr)
+        self.logger.record("train/critic_learning_rate", critic_lr)
+        update_learning_rate(self.actor.optimizer, actor_lr)
+        update_learning_rate(self.critic.optimizer, critic_lr)
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        # Without a positive reward the return lies in [-1/(1-gamma), 0] (baselines' clip_return with clip_pos_returns).
+        clip_low = -1.0 / (1.0 - self.gamma)
+
+        actor_losses, critic_losses, q_means = [], [], []
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            discounts = data.discounts if data.discounts is not None else self.gamma
+
+            # TD target from the averaged target actors and the averaged target critics.
+            with th.no_grad():
+                next_actions = self.actor_target(data.next_observations)
+                next_q = self.critic_target(data.next_observations, next_actions)
+                target_q = data.rewards + (1 - data.dones) * discounts * next_q
+                if self.clip_return:
+                    target_q = target_q.clamp(clip_low, 0.0)
+
+            # One loss on the averaged critic, not one per critic.
+            critic_loss = F.mse_loss(self.critic(data.observations, data.actions), target_q)
+            self.critic.optimizer.zero_grad()
+            critic_loss.backward()
+            self.critic.optimizer.step()
+
+            # The actor loss needs gradients through the critics, not of their weights.
+            actions = self.actor(data.observations)
+            self.critic.requires_grad_(False)
+            q_pi = self.critic(data.observations, actions)
+            self.critic.requires_grad_(True)
+            actor_loss = -q_pi.mean() + self.action_l2 * actions.pow(2).mean()
+            self.actor.optimizer.zero_grad()
+            actor_loss.backward()
+            self.actor.optimizer.step()
+
+            self._polyak_update()
+
+            critic_losses.append(critic_loss.detach())
+            actor_losses.append(actor_loss.detach())
+            q_means.append(q_pi.detach().mean())
+
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        if gradient_steps > 0:
+            self.logger.record("train/critic_loss", th.stack(critic_losses).mean().item())
+            self.logger.record("train/actor_loss", th.stack(actor_losses).mean().item())
+            self.logger.record("train/q_mean", th.stack(q_means).mean().item())
+
+    @th.no_grad()
+    def _polyak_update(self) -> None:
+        """``target <- (1 - tau) * target + tau * online`` for every actor and critic, in one fused pass."""
+        online = [*self.critic.parameters(), *self.actor.parameters()]
+        targets = [*self.critic_target.parameters(), *self.actor_target.parameters()]
+        th._foreach_lerp_(targets, online, self.tau)
+
+    def learn(
+        self: SelfAACHER,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "AACHER",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfAACHER:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "actor_lr_schedule", "critic_lr_schedule"]

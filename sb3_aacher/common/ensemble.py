@@ -1,0 +1,132 @@
+"""Vectorised ensembles of MLPs: E independent networks evaluated as batched matrix products.
+
+The member dimension leads every weight, ``(E, in, out)``, so one ``baddbmm`` evaluates a layer of all members.
+When all members read the same input (the critics of AACHER read one ``(s, a)`` batch, the actors one ``s``
+batch), that input is broadcast over the member dimension. Members never share weights.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch as th
+from torch import nn
+
+
+class EnsembleLinear(nn.Module):
+    """``E`` independent affine layers, ``y_e = x_e W_e + b_e``.
+
+    Each member is initialised exactly as ``nn.Linear`` would initialise it (uniform in ``+-1/sqrt(in)``).
+
+    :param n_members: number of independent layers E
+    :param in_features: input width
+    :param out_features: output width
+    """
+
+    def __init__(self, n_members: int, in_features: int, out_features: int):
+        super().__init__()
+        self.n_members = n_members
+        self.in_features = in_features
+        self.out_features = out_features
+        self.weight = nn.Parameter(th.empty(n_members, in_features, out_features))
+        self.bias = nn.Parameter(th.empty(n_members, 1, out_features))
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        bound = 1.0 / math.sqrt(self.in_features)
+        nn.init.uniform_(self.weight, -bound, bound)
+        nn.init.uniform_(self.bias, -bound, bound)
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        """:param x: ``(B, in)`` read by every member, or ``(E, B, in)`` one batch per member
+        :return: ``(E, B, out)``"""
+        if x.dim() == 2:
+            # A shared input is broadcast, not copied per member; the output stays contiguous (E, B, out).
+            x = x.expand(self.n_members, *x.shape)
+        return th.baddbmm(self.bias, x, self.weight)
+
+    def extra_repr(self) -> str:
+        return f"n_members={self.n_members}, in_features={self.in_features}, out_features={self.out_features}"
+
+
+class EnsembleLayerNorm(nn.Module):
+    """Layer normalisation over the feature dimension with a separate gain and bias per member.
+
+    :param n_members: number of members E
+    :param features: feature width
+    """
+
+    def __init__(self, n_members: int, features: int, eps: float = 1e-5):
+        super().__init__()
+        self.eps = eps
+        self.weight = nn.Parameter(th.ones(n_members, 1, features))
+        self.bias = nn.Parameter(th.zeros(n_members, 1, features))
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        return nn.functional.layer_norm(x, x.shape[-1:], eps=self.eps) * self.weight + self.bias
+
+
+class EnsembleMLP(nn.Module):
+    """``E`` independent MLPs with the same architecture, in one module.
+
+    Hidden layers are ``linear -> (layer norm) -> activation``; the output layer is linear, then ``tanh`` when
+    ``squash_output`` (as SB3's ``create_mlp``).
+
+    :param n_members: number of networks E
+    :param input_dim: input width
+    :param output_dim: output width
+    :param net_arch: hidden layer widths
+    :param activation_fn: activation class, as in SB3
+    :param layer_norm: normalise each hidden layer before its activation
+    :param squash_output: apply ``tanh`` to the output
+    """
+
+    def __init__(
+        self,
+        n_members: int,
+        input_dim: int,
+        output_dim: int,
+        net_arch: list[int],
+        activation_fn: type[nn.Module] = nn.ReLU,
+        layer_norm: bool = False,
+        squash_output: bool = False,
+    ):
+        super().__init__()
+        self.n_members = n_members
+        layers: list[nn.Module] = []
+        widths = [input_dim, *net_arch]
+        for width_in, width_out in zip(widths[:-1], widths[1:]):
+            layers.append(EnsembleLinear(n_members, width_in, width_out))
+            if layer_norm:
+                layers.append(EnsembleLayerNorm(n_members, width_out))
+            # In place: the affine output is not needed by its own backward, so ReLU may overwrite it.
+            layers.append(nn.ReLU(inplace=True) if activation_fn is nn.ReLU else activation_fn())
+        layers.append(EnsembleLinear(n_members, widths[-1], output_dim))
+        if squash_output:
+            layers.append(nn.Tanh())
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        """:param x: ``(B, input_dim)``, shared by all members
+        :return: ``(E, B, output_dim)``, one output per member"""
+        return self.net(x)
+
+    @property
+    def linear_layers(self) -> list[EnsembleLinear]:
+        return [m for m in self.net if isinstance(m, EnsembleLinear)]
+
+    @th.no_grad()
+    def load_member(self, index: int, mlp: nn.Sequential) -> None:
+        """Copy the weights of a plain MLP (``nn.Linear`` layers, as SB3's ``create_mlp`` builds) into member ``index``.
+
+        :param index: member to overwrite
+        :param mlp: an MLP of the same architecture
+        """
+        linears = [m for m in mlp if isinstance(m, nn.Linear)]
+        if len(linears) != len(self.linear_layers):
+            raise ValueError(f"the MLP has {len(linears)} linear layers, the ensemble {len(self.linear_layers)}")
+        for ens, lin in zip(self.linear_layers, linears):
+            if lin.weight.shape != (ens.out_features, ens.in_features):
+                raise ValueError(f"layer shape {tuple(lin.weight.shape)} != {(ens.out_features, ens.in_features)}")
+            ens.weight[index].copy_(lin.weight.T)
+            ens.bias[index, 0].copy_(lin.bias)
