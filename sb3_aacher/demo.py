@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--n-actors", type=int, default=3, help="number of actors D (default: 3)")
     parser.add_argument("--n-critics", type=int, default=3, help="number of critics P (default: 3)")
     parser.add_argument("--eval-every", type=int, default=500, help="env steps between evaluations (default: 500)")
-    parser.add_argument("--eval-episodes", type=int, default=20, help="deterministic test episodes per evaluation")
+    parser.add_argument("--eval-episodes", type=int, default=10, help="deterministic test episodes per evaluation")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     parser.add_argument("--out", default="runs/demo", help="output folder for the model, curve data and PNG")
     args = parser.parse_args(argv)

@@ -14,10 +14,10 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 from torch.nn import functional as F
 
 from sb3_aacher.aacher.policies import AACHERPolicy, EnsembleActor, EnsembleCritic, MlpPolicy, MultiInputPolicy
+from sb3_aacher.common.learning_rates import SeparateLearningRatesMixin
 from sb3_aacher.exploration import RandomActionMixin, check_probability, resolve_action_noise
 
 SelfAACHER = TypeVar("SelfAACHER", bound="AACHER")
@@ -42,7 +42,7 @@ def _check_spaces(env: Any) -> None:
         raise ValueError(f"AACHER needs a Box or Dict observation space, got observation_space={env.observation_space!r}")
 
 
-class AACHER(RandomActionMixin, TD3):
+class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
     """
     AACHER: Averaged Actors and Critics with Hindsight Experience Replay.
 
@@ -145,13 +145,13 @@ class AACHER(RandomActionMixin, TD3):
         self.clip_return = clip_return
         self.random_eps = check_probability("random_eps", random_eps)
         self.noise_eps = noise_eps
-        self.actor_learning_rate = actor_learning_rate
-        self.critic_learning_rate = critic_learning_rate
 
         policy_kwargs = dict(policy_kwargs or {})
         for key in ("n_actors", "n_critics"):
             if key in policy_kwargs and policy_kwargs[key] != getattr(self, key):
-                raise ValueError(f"{key} is an AACHER argument: got {key}={getattr(self, key)} and policy_kwargs {key}={policy_kwargs[key]}")
+                raise ValueError(
+                    f"{key} is an AACHER argument: got {key}={getattr(self, key)} and policy_kwargs {key}={policy_kwargs[key]}"
+                )
         policy_kwargs.update(n_actors=self.n_actors, n_critics=self.n_critics)
         env = maybe_make_env(env, verbose)  # an env id is made here, so its spaces are checked before SB3's asserts
         _check_spaces(env)
@@ -160,6 +160,8 @@ class AACHER(RandomActionMixin, TD3):
             policy,
             env,
             learning_rate=learning_rate,
+            actor_learning_rate=actor_learning_rate,
+            critic_learning_rate=critic_learning_rate,
             buffer_size=buffer_size,
             learning_starts=learning_starts,
             batch_size=batch_size,
@@ -186,21 +188,6 @@ class AACHER(RandomActionMixin, TD3):
         self.action_noise = resolve_action_noise(noise_eps, self.action_noise, self.action_space)
         if _init_setup_model:
             self._setup_model()
-
-    def _setup_model(self) -> None:
-        super()._setup_model()
-        self.actor_lr_schedule = FloatSchedule(self.actor_learning_rate) if self.actor_learning_rate is not None else self.lr_schedule
-        self.critic_lr_schedule = (
-            FloatSchedule(self.critic_learning_rate) if self.critic_learning_rate is not None else self.lr_schedule
-        )
-
-    def _update_learning_rate(self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer) -> None:
-        actor_lr = self.actor_lr_schedule(self._current_progress_remaining)
-        critic_lr = self.critic_lr_schedule(self._current_progress_remaining)
-        self.logger.record("train/actor_learning_rate", actor_lr)
-        self.logger.record("train/critic_learning_rate", critic_lr)
-        update_learning_rate(self.actor.optimizer, actor_lr)
-        update_learning_rate(self.critic.optimizer, critic_lr)
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)
@@ -274,6 +261,3 @@ class AACHER(RandomActionMixin, TD3):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
-
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor_lr_schedule", "critic_lr_schedule"]

@@ -18,7 +18,9 @@ from sb3_aacher.common.ensemble import EnsembleMLP
 def _check_arch(net_arch: Any) -> list[int]:
     if isinstance(net_arch, dict):
         raise ValueError(f"{net_arch=}: AACHER takes one list of layer widths for actors and critics, e.g. [256, 256, 256]")
-    if not isinstance(net_arch, list | tuple) or not all(isinstance(w, int) and not isinstance(w, bool) and w > 0 for w in net_arch):
+    if not isinstance(net_arch, list | tuple) or not all(
+        isinstance(w, int) and not isinstance(w, bool) and w > 0 for w in net_arch
+    ):
         raise ValueError(f"{net_arch=} must be a list of positive layer widths")
     return list(net_arch)
 
@@ -120,7 +122,9 @@ class EnsembleCritic(BaseModel):
         normalize_images: bool = True,
         share_features_extractor: bool = False,
     ):
-        super().__init__(observation_space, action_space, features_extractor=features_extractor, normalize_images=normalize_images)
+        super().__init__(
+            observation_space, action_space, features_extractor=features_extractor, normalize_images=normalize_images
+        )
         self.n_critics = n_critics
         self.share_features_extractor = share_features_extractor
         action_dim = get_action_dim(self.action_space)

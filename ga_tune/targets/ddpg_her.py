@@ -1,0 +1,106 @@
+"""The ``ddpg_her`` target: GA+DDPG+HER, SB3's DDPG with ``HerReplayBuffer`` and the baselines exploration.
+
+The six genes of SPEC section 2, in chromosome order, each in [0, 1] with step 0.001:
+``polyak`` (baselines convention; SB3's ``tau = 1 - polyak``), ``gamma``, ``critic_lr``, ``actor_lr``,
+``random_eps`` (probability of a uniformly random action) and ``noise_eps`` (std of the Gaussian action noise in the
+scaled action space). Genes left out of a user ``--space`` keep the baselines values
+(:data:`sb3_aacher.presets.BASELINES_DDPG_HER`). The model is :class:`sb3_aacher.presets.BaselinesDDPG`, which keeps
+separate actor and critic learning rates. Unlike baselines and AACHER, SB3's DDPG has no L2 penalty on actions.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ga_tune.space import FloatGene, SearchSpace
+from ga_tune.targets.base import Params, TargetSpec
+from ga_tune.targets.rl import (
+    HER_REPLAY_KWARGS,
+    RL_PRELOAD,
+    RLSettings,
+    add_rl_arguments,
+    is_goal_env,
+    make_envs,
+    merged,
+    run_epochs,
+    start_worker_torch,
+    zoo_common,
+)
+
+GENES = ("polyak", "gamma", "critic_lr", "actor_lr", "random_eps", "noise_eps")
+
+#: baselines' values of the six genes
+DEFAULTS = {"polyak": 0.95, "gamma": 0.98, "critic_lr": 0.001, "actor_lr": 0.001, "random_eps": 0.3, "noise_eps": 0.2}
+
+
+def paper_space() -> SearchSpace:
+    """The six hyperparameters in [0, 1] with three decimals."""
+    return SearchSpace(FloatGene(name, 0.0, 1.0, 0.001) for name in GENES)
+
+
+def sb3_keywords(params: dict[str, Any]) -> dict[str, Any]:
+    """The six genes as SB3 keywords: baselines' polyak p becomes ``tau = 1 - p``."""
+    return {
+        "tau": round(1.0 - params["polyak"], 6),
+        "gamma": params["gamma"],
+        "learning_rate": params["actor_lr"],
+        "actor_learning_rate": params["actor_lr"],
+        "critic_learning_rate": params["critic_lr"],
+        "random_eps": params["random_eps"],
+        "noise_eps": params["noise_eps"],
+    }
+
+
+class DDPGHERFitness:
+    """``1 / epochs to target`` of DDPG+HER with the given hyperparameters (see :mod:`ga_tune.targets.rl`)."""
+
+    def __init__(self, settings: RLSettings) -> None:
+        self.settings = settings
+
+    def __call__(self, params: Params, seed: int) -> tuple[float, dict[str, Any]]:
+        start_worker_torch()
+        from stable_baselines3 import HerReplayBuffer
+
+        from sb3_aacher.presets import BaselinesDDPG
+
+        env, eval_env = make_envs(self.settings, seed, normalize=True)
+        her = is_goal_env(env)
+        model = BaselinesDDPG(
+            "MultiInputPolicy" if her else "MlpPolicy",
+            env,
+            buffer_size=self.settings.buffer_size,
+            batch_size=self.settings.batch_size,
+            learning_starts=0,
+            replay_buffer_class=HerReplayBuffer if her else None,
+            replay_buffer_kwargs=dict(HER_REPLAY_KWARGS) if her else None,
+            policy_kwargs={"net_arch": list(self.settings.net_arch)},
+            seed=seed,
+            device=self.settings.device,
+            **sb3_keywords(merged(params, DEFAULTS)),
+        )
+        try:
+            return run_epochs(model, eval_env, self.settings)
+        finally:
+            env.close()
+            eval_env.close()
+
+    def best_config(self, params: Params) -> dict[str, Any]:
+        """rl-zoo3 hyperparameters (algorithm class: :class:`sb3_aacher.presets.BaselinesDDPG`)."""
+        config = zoo_common(self.settings, her=True)
+        config.update(sb3_keywords(merged(params, DEFAULTS)))
+        config["policy_kwargs"] = f"dict(net_arch={list(self.settings.net_arch)})"
+        return {self.settings.env: config}
+
+
+def _make(**options: Any) -> DDPGHERFitness:
+    return DDPGHERFitness(RLSettings.from_options(options, "ddpg_her"))
+
+
+TARGET = TargetSpec(
+    name="ddpg_her",
+    summary="GA+DDPG+HER: SB3 DDPG + HER, fitness 1 / epochs to a success rate of 0.85; needs --env",
+    make=_make,
+    add_arguments=add_rl_arguments,
+    default_space=lambda **options: paper_space(),
+    preload=RL_PRELOAD + ("sb3_aacher.presets",),
+)

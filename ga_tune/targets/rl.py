@@ -1,0 +1,236 @@
+"""What the RL targets share: their flags, the env, the epoch schedule and the fitness ``1 / epochs to target``.
+
+Fitness (SPEC section 3): train epoch by epoch (:func:`sb3_aacher.epochs.train_epochs`) until the test success
+rate has been ``>= threshold`` for ``consecutive`` epochs; the fitness is ``1 / that epoch``. A run that never gets
+there within ``max_epochs`` scores ``unreached_fitness``: 0 by default, or ``1/max_epochs`` as in the authors' code
+(which cannot tell "reached at the last epoch" from "never reached"). Metrics keep the whole curve: success rate,
+test reward, env steps over all envs, wall time and mean Q per epoch.
+
+torch, SB3 and the envs are imported inside the calls only, never when ``ga-tune`` starts.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Any
+
+from ga_tune.errors import ConfigError
+from ga_tune.targets.base import Params
+
+#: what the forkserver imports once for the RL targets
+RL_PRELOAD = ("torch", "stable_baselines3", "gymnasium", "gymnasium_robotics", "sb3_aacher.epochs")
+
+HER_REPLAY_KWARGS = {"goal_selection_strategy": "future", "n_sampled_goal": 4}
+
+
+def add_rl_arguments(parser: Any) -> None:
+    """The flags every RL target has."""
+    parser.add_argument("--env", default=None, help="gymnasium env id, e.g. FetchReach-v4 (required)")
+    parser.add_argument(
+        "--env-module",
+        action="append",
+        default=[],
+        help="module to import so that it registers --env (repeatable); gymnasium_robotics is imported when installed",
+    )
+    parser.add_argument(
+        "--n-envs", type=int, default=1, help="parallel envs per evaluation, the baselines 'workers' (default 1)"
+    )
+    parser.add_argument("--max-epochs", type=int, default=50, help="epochs before a run counts as unreached (default 50)")
+    parser.add_argument("--n-cycles", type=int, default=None, help="cycles per epoch (default: 10 for *Reach*, else 50)")
+    parser.add_argument("--episodes-per-cycle", type=int, default=2, help="episodes per env per cycle (default 2)")
+    parser.add_argument("--n-batches", type=int, default=40, help="gradient steps per cycle (default 40)")
+    parser.add_argument("--batch-size", type=int, default=256, help="minibatch size (default 256)")
+    parser.add_argument("--buffer-size", type=int, default=1_000_000, help="replay buffer size (default 1e6)")
+    parser.add_argument("--n-test-episodes", type=int, default=10, help="deterministic test episodes per epoch (default 10)")
+    parser.add_argument("--threshold", type=float, default=0.85, help="test success rate to reach (default 0.85)")
+    parser.add_argument("--consecutive", type=int, default=1, help="epochs in a row at the threshold (default 1)")
+    parser.add_argument(
+        "--unreached-fitness",
+        default="0",
+        help="fitness of a run that never reaches the threshold: a number or '1/max_epochs' (default 0)",
+    )
+    parser.add_argument("--net-arch", type=int, nargs="+", default=[256, 256, 256], help="hidden layers (default 256 256 256)")
+    parser.add_argument("--device", default="cpu", help="torch device of each evaluation (default cpu)")
+
+
+@dataclass(frozen=True)
+class RLSettings:
+    """The RL options, validated (picklable; travels to the workers inside the target)."""
+
+    env: str
+    env_module: tuple[str, ...] = ()
+    n_envs: int = 1
+    max_epochs: int = 50
+    n_cycles: int | None = None
+    episodes_per_cycle: int = 2
+    n_batches: int = 40
+    batch_size: int = 256
+    buffer_size: int = 1_000_000
+    n_test_episodes: int = 10
+    threshold: float = 0.85
+    consecutive: int = 1
+    unreached_fitness: float | str = 0.0
+    net_arch: tuple[int, ...] = (256, 256, 256)
+    device: str = "cpu"
+
+    @classmethod
+    def from_options(cls, options: dict[str, Any], target: str) -> RLSettings:
+        if not options.get("env"):
+            raise ConfigError(f"--target {target} needs --env, e.g. --env FetchReach-v4")
+        settings = cls(
+            env=options["env"],
+            env_module=tuple(options["env_module"] or ()),
+            n_envs=options["n_envs"],
+            max_epochs=options["max_epochs"],
+            n_cycles=options["n_cycles"],
+            episodes_per_cycle=options["episodes_per_cycle"],
+            n_batches=options["n_batches"],
+            batch_size=options["batch_size"],
+            buffer_size=options["buffer_size"],
+            n_test_episodes=options["n_test_episodes"],
+            threshold=options["threshold"],
+            consecutive=options["consecutive"],
+            unreached_fitness=_unreached(options["unreached_fitness"]),
+            net_arch=tuple(options["net_arch"]),
+            device=options["device"],
+        )
+        for name in (
+            "n_envs",
+            "max_epochs",
+            "episodes_per_cycle",
+            "batch_size",
+            "buffer_size",
+            "n_test_episodes",
+            "consecutive",
+        ):
+            if getattr(settings, name) < 1:
+                raise ConfigError(f"{name}={getattr(settings, name)} must be >= 1")
+        if settings.n_cycles is not None and settings.n_cycles < 1:
+            raise ConfigError(f"n_cycles={settings.n_cycles} must be >= 1")
+        if settings.n_batches < 0:
+            raise ConfigError(f"n_batches={settings.n_batches} must be >= 0")
+        if not 0.0 < settings.threshold <= 1.0:
+            raise ConfigError(f"threshold={settings.threshold} must be a success rate in (0, 1]")
+        return settings
+
+    @property
+    def cycles(self) -> int:
+        from sb3_aacher.epochs import default_n_cycles
+
+        return self.n_cycles or default_n_cycles(self.env)
+
+    def unreached(self) -> float:
+        return 1.0 / self.max_epochs if self.unreached_fitness == "1/max_epochs" else float(self.unreached_fitness)
+
+
+def _unreached(value: Any) -> float | str:
+    if str(value).replace(" ", "") == "1/max_epochs":
+        return "1/max_epochs"
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"unreached_fitness={value!r} must be a number or '1/max_epochs'") from None
+
+
+def import_env_modules(settings: RLSettings) -> None:
+    import gymnasium as gym
+
+    try:
+        import gymnasium_robotics
+
+        gym.register_envs(gymnasium_robotics)
+    except ImportError:
+        pass
+    for module in settings.env_module:
+        importlib.import_module(module)
+
+
+def make_envs(settings: RLSettings, seed: int, *, normalize: bool) -> tuple[Any, Any]:
+    """The training VecEnv (``VecNormalize`` on observations if ``normalize``) and a separate test VecEnv."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_aacher.presets import BASELINES_NORMALIZE
+
+    import_env_modules(settings)
+    env = make_vec_env(settings.env, n_envs=settings.n_envs, seed=seed)
+    if normalize:
+        env = VecNormalize(env, **BASELINES_NORMALIZE)
+    eval_env = make_vec_env(settings.env, n_envs=1, seed=seed + 10_000)
+    return env, eval_env
+
+
+def is_goal_env(env: Any) -> bool:
+    from gymnasium import spaces
+
+    space = env.observation_space
+    return isinstance(space, spaces.Dict) and {"observation", "achieved_goal", "desired_goal"} <= set(space.spaces)
+
+
+def run_epochs(model: Any, eval_env: Any, settings: RLSettings) -> tuple[float, dict[str, Any]]:
+    """Train ``model`` until the target is reached or ``max_epochs``; return (fitness, metrics)."""
+    from sb3_aacher.epochs import EpochSchedule, first_epoch_reaching, train_epochs
+
+    schedule = EpochSchedule(
+        n_epochs=settings.max_epochs,
+        n_cycles=settings.cycles,
+        episodes_per_cycle=settings.episodes_per_cycle,
+        n_batches=settings.n_batches,
+        n_test_episodes=settings.n_test_episodes,
+    )
+
+    def reached(history: list) -> bool:
+        return first_epoch_reaching([r.success_rate for r in history], settings.threshold, settings.consecutive) is not None
+
+    history = train_epochs(model, eval_env, schedule, stop=reached)
+    epochs = first_epoch_reaching([r.success_rate for r in history], settings.threshold, settings.consecutive)
+    fitness = 1.0 / epochs if epochs is not None else settings.unreached()
+    metrics = {
+        "epochs_to_target": epochs,
+        "epochs_run": len(history),
+        "success": [r.success_rate for r in history],
+        "reward": [r.test_reward for r in history],
+        "env_steps": [r.env_steps for r in history],
+        "episodes": [r.episodes for r in history],
+        "wall_time": [r.wall_time for r in history],
+        "train_q_mean": [r.train_q_mean for r in history],
+        "test_q_mean": [r.test_q_mean for r in history],
+    }
+    return fitness, metrics
+
+
+def start_worker_torch() -> None:
+    """One torch thread per evaluation: on a small machine, oversubscribed threads collapse throughput."""
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def zoo_common(settings: RLSettings, her: bool) -> dict[str, Any]:
+    """The rl-zoo3 keys every RL target writes to ``best.yaml`` (episode length T from the env spec)."""
+    import gymnasium as gym
+
+    import_env_modules(settings)
+    horizon = gym.spec(settings.env).max_episode_steps or 0
+    steps_per_cycle = settings.episodes_per_cycle * horizon
+    config: dict[str, Any] = {
+        "n_timesteps": settings.max_epochs * settings.cycles * steps_per_cycle * settings.n_envs,
+        "policy": "MultiInputPolicy" if her else "MlpPolicy",
+        "n_envs": settings.n_envs,
+        "buffer_size": settings.buffer_size,
+        "batch_size": settings.batch_size,
+        "learning_starts": 0,
+        "train_freq": [steps_per_cycle, "step"],
+        "gradient_steps": settings.n_batches,
+        "normalize": "dict(norm_obs=True, norm_reward=False, clip_obs=5.0)",
+    }
+    if her:
+        config["replay_buffer_class"] = "HerReplayBuffer"
+        config["replay_buffer_kwargs"] = "dict(goal_selection_strategy='future', n_sampled_goal=4)"
+    return config
+
+
+def merged(params: Params, defaults: dict[str, Any]) -> dict[str, Any]:
+    """``defaults`` overridden by the decoded genes (a user space may tune only some of them)."""
+    return {**defaults, **params}

@@ -1,0 +1,137 @@
+"""The ``sb3`` target: any SB3 or sb3-contrib algorithm by name, over a search space the user gives.
+
+Genes are SB3 constructor keywords (``learning_rate``, ``gamma``, ``tau``, ``ent_coef``...), plus ``random_eps`` and
+``noise_eps`` for off-policy algorithms, which run with the baselines exploration
+(:func:`sb3_aacher.exploration.with_random_actions`). ``--hyperparams FILE`` gives fixed keywords (a YAML mapping;
+``policy_kwargs`` as a mapping). Goal-conditioned envs get ``HerReplayBuffer`` for off-policy algorithms.
+On-policy algorithms (PPO, A2C) train in epochs of a fixed number of env steps (see :mod:`sb3_aacher.epochs`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ga_tune.config import read_yaml
+from ga_tune.errors import ConfigError
+from ga_tune.targets.base import Params, TargetSpec
+from ga_tune.targets.rl import (
+    HER_REPLAY_KWARGS,
+    RL_PRELOAD,
+    RLSettings,
+    add_rl_arguments,
+    is_goal_env,
+    make_envs,
+    run_epochs,
+    start_worker_torch,
+    zoo_common,
+)
+
+
+def find_algorithm(name: str) -> type:
+    """The class called ``name`` (any case) in ``stable_baselines3`` or ``sb3_contrib``."""
+    import stable_baselines3
+
+    modules = [stable_baselines3]
+    try:
+        import sb3_contrib
+
+        modules.append(sb3_contrib)
+    except ImportError:
+        pass
+    for module in modules:
+        for attribute in getattr(module, "__all__", dir(module)):
+            if attribute.lower() == name.lower() and isinstance(getattr(module, attribute), type):
+                return getattr(module, attribute)
+    known = sorted(a.lower() for m in modules for a in getattr(m, "__all__", []) if a.isupper())
+    raise ConfigError(f"unknown --algo {name!r}; SB3 / sb3-contrib algorithms: {', '.join(known)}")
+
+
+def _add_arguments(parser: Any) -> None:
+    add_rl_arguments(parser)
+    parser.add_argument("--algo", default=None, help="SB3 or sb3-contrib algorithm, e.g. td3, sac, tqc, ppo (required)")
+    parser.add_argument("--hyperparams", default=None, help="YAML file of fixed constructor keywords for --algo")
+    parser.add_argument("--no-normalize", action="store_true", help="do not normalise observations (VecNormalize)")
+
+
+class SB3Fitness:
+    """``1 / epochs to target`` of ``algo`` with the fixed keywords ``hyperparams`` and the decoded genes."""
+
+    def __init__(self, settings: RLSettings, *, algo: str, hyperparams: dict[str, Any], normalize: bool) -> None:
+        self.settings, self.algo, self.hyperparams, self.normalize = settings, algo, hyperparams, normalize
+
+    def _algorithm(self) -> tuple[type, bool]:
+        from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+        from sb3_aacher.exploration import with_random_actions
+
+        algorithm = find_algorithm(self.algo)
+        off_policy = issubclass(algorithm, OffPolicyAlgorithm)
+        return (with_random_actions(algorithm) if off_policy else algorithm), off_policy
+
+    def __call__(self, params: Params, seed: int) -> tuple[float, dict[str, Any]]:
+        start_worker_torch()
+        from stable_baselines3 import HerReplayBuffer
+
+        algorithm, off_policy = self._algorithm()
+        env, eval_env = make_envs(self.settings, seed, normalize=self.normalize)
+        her = is_goal_env(env)
+        keywords: dict[str, Any] = {"policy_kwargs": {"net_arch": list(self.settings.net_arch)}}
+        if off_policy:
+            keywords.update(buffer_size=self.settings.buffer_size, batch_size=self.settings.batch_size, learning_starts=0)
+            if her:
+                keywords.update(replay_buffer_class=HerReplayBuffer, replay_buffer_kwargs=dict(HER_REPLAY_KWARGS))
+        keywords.update(self.hyperparams)
+        keywords.update(params)
+        model = algorithm("MultiInputPolicy" if her else "MlpPolicy", env, seed=seed, device=self.settings.device, **keywords)
+        try:
+            return run_epochs(model, eval_env, self.settings)
+        finally:
+            env.close()
+            eval_env.close()
+
+    def best_config(self, params: Params) -> dict[str, Any]:
+        algorithm, off_policy = self._algorithm()
+        config = zoo_common(self.settings, her=off_policy)
+        if not off_policy:
+            for key in (
+                "buffer_size",
+                "learning_starts",
+                "train_freq",
+                "gradient_steps",
+                "replay_buffer_class",
+                "replay_buffer_kwargs",
+            ):
+                config.pop(key, None)
+        if not self.normalize:
+            config.pop("normalize")
+        config.update(self.hyperparams)
+        config.update(params)
+        config.setdefault("policy_kwargs", f"dict(net_arch={list(self.settings.net_arch)})")
+        if isinstance(config["policy_kwargs"], dict):
+            config["policy_kwargs"] = f"dict({', '.join(f'{k}={v!r}' for k, v in config['policy_kwargs'].items())})"
+        return {self.settings.env: config}
+
+
+def _make(**options: Any) -> SB3Fitness:
+    if not options["algo"]:
+        raise ConfigError("--target sb3 needs --algo, e.g. --algo tqc")
+    hyperparams = {} if options["hyperparams"] is None else read_yaml(options["hyperparams"])
+    if not isinstance(hyperparams, dict):
+        raise ConfigError(f"--hyperparams {options['hyperparams']!r} must hold a mapping of SB3 keywords")
+    target = SB3Fitness(
+        RLSettings.from_options(options, "sb3"),
+        algo=options["algo"],
+        hyperparams=hyperparams,
+        normalize=not options["no_normalize"],
+    )
+    find_algorithm(options["algo"])  # fail now on a typo
+    return target
+
+
+TARGET = TargetSpec(
+    name="sb3",
+    summary="any SB3 / sb3-contrib algorithm (--algo) over a search space you give (--space); needs --env",
+    make=_make,
+    add_arguments=_add_arguments,
+    preload=RL_PRELOAD + ("sb3_aacher.exploration",),
+)

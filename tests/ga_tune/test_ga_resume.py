@@ -1,0 +1,118 @@
+"""A run killed with SIGKILL in the middle and resumed records every evaluation exactly once, and ends as if
+it had never been interrupted."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import yaml
+from ga_fitness_helpers import HERE
+
+from ga_tune.benchmark_functions import bit_space
+from ga_tune.config import TuneConfig
+from ga_tune.tuner import resume, start
+
+POPULATION, GENERATIONS, PAIRS = 8, 6, 2
+TOTAL = POPULATION + GENERATIONS * 2 * PAIRS
+
+
+def lines(path):
+    return [line for line in path.read_text().splitlines(keepends=True) if line.endswith("\n")] if path.exists() else []
+
+
+def test_sigkill_then_resume_loses_and_repeats_nothing(tmp_path):
+    space_file = tmp_path / "space.yaml"
+    space_file.write_text(yaml.safe_dump(bit_space(12).to_dict(), sort_keys=False))
+    out = tmp_path / "run"
+    command = [
+        sys.executable,
+        "-m",
+        "ga_tune.cli",
+        "--target",
+        "python",
+        "--function",
+        "ga_fitness_helpers:onemax_slow",
+        "--python-path",
+        HERE,
+        "--space",
+        str(space_file),
+        "--population",
+        str(POPULATION),
+        "--generations",
+        str(GENERATIONS),
+        "--pairs",
+        str(PAIRS),
+        "--workers",
+        "2",
+        "--seed",
+        "5",
+        "--out",
+        str(out),
+        "--no-progress",
+        "--no-report",
+    ]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    journal = out / "journal.jsonl"
+    deadline = time.monotonic() + 120
+    while len(lines(journal)) < 13 and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.02)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    before = lines(journal)
+    assert POPULATION < len(before) < TOTAL, f"the kill should land mid-run, got {len(before)} lines"
+
+    summary = resume(out, progress=False)
+    after = lines(journal)
+    records = [json.loads(line) for line in after]
+    assert sorted(r["eval_id"] for r in records) == list(range(TOTAL))  # every evaluation once
+    assert after[: len(before)] == before  # nothing finished before the kill was redone or rewritten
+    assert summary.evaluations == TOTAL
+
+    # the same run without the kill, in-process: the same candidates and results
+    reference_dir = tmp_path / "reference"
+    config = TuneConfig.from_yaml(out / "config.yaml")
+    start(reference_dir, TuneConfig.from_dict({**config.to_dict(), "executor": "serial"}), progress=False)
+    reference = {r["eval_id"]: r for r in map(json.loads, lines(reference_dir / "journal.jsonl"))}
+    for record in records:
+        expected = reference[record["eval_id"]]
+        assert (record["genome"], record["seed"], record["fitness"], record["cached_from"]) == (
+            expected["genome"],
+            expected["seed"],
+            expected["fitness"],
+            expected["cached_from"],
+        )
+    assert (
+        json.loads((out / "checkpoint.json").read_text())["ga"]
+        == json.loads((reference_dir / "checkpoint.json").read_text())["ga"]
+    )
+
+
+def test_repeated_chromosomes_are_served_from_the_journal_unless_reevaluate(tmp_path):
+    common = dict(
+        target="python",
+        target_options={"function": "ga_tune.benchmark_functions:onemax"},
+        space=bit_space(3).to_dict(),
+        population=4,
+        generations=6,
+        pairs=2,
+        executor="serial",
+    )
+    start(tmp_path / "cached", TuneConfig(**common), progress=False)
+    records = [json.loads(line) for line in lines(tmp_path / "cached" / "journal.jsonl")]
+    evaluated = [r for r in records if r["cached_from"] is None]
+    assert len(records) == 4 + 6 * 4
+    assert len({r["genome"] for r in evaluated}) == len(evaluated)  # 3 bits: 8 chromosomes, each evaluated once
+    by_id = {r["eval_id"]: r for r in records}
+    for record in records:
+        if record["cached_from"] is not None:
+            source = by_id[record["cached_from"]]
+            assert source["cached_from"] is None and (source["genome"], source["fitness"]) == (
+                record["genome"],
+                record["fitness"],
+            )
+
+    start(tmp_path / "noisy", TuneConfig(**common, reevaluate=True), progress=False)
+    assert all(json.loads(line)["cached_from"] is None for line in lines(tmp_path / "noisy" / "journal.jsonl"))

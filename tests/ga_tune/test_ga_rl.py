@@ -1,0 +1,133 @@
+"""The RL targets for real: a tiny ``ga-tune --target ddpg_her --env FetchReach-v4`` run through the CLI, and AACHER."""
+
+import json
+
+import pytest
+import yaml
+
+from ga_tune.cli import main
+from ga_tune.targets import get_target
+
+TINY = [
+    "--max-epochs",
+    "2",
+    "--n-cycles",
+    "1",
+    "--n-batches",
+    "5",
+    "--n-test-episodes",
+    "2",
+    "--buffer-size",
+    "5000",
+    "--batch-size",
+    "64",
+]
+
+
+def test_tiny_ddpg_her_run_through_the_cli(tmp_path):
+    out = tmp_path / "reach"
+    argv = [
+        "--target",
+        "ddpg_her",
+        "--env",
+        "FetchReach-v4",
+        "--population",
+        "4",
+        "--generations",
+        "1",
+        "--pairs",
+        "1",
+        "--workers",
+        "2",
+        "--timeout",
+        "300",
+        "--out",
+        str(out),
+        "--no-progress",
+        *TINY,
+    ]
+    assert main(argv) == 0
+    records = [json.loads(line) for line in (out / "journal.jsonl").read_text().splitlines()]
+    assert sorted(r["eval_id"] for r in records) == list(range(6))
+    for record in records:
+        assert record["status"] == "ok", record["error"]
+        assert set(record["params"]) == {"polyak", "gamma", "critic_lr", "actor_lr", "random_eps", "noise_eps"}
+        if record["cached_from"] is None:
+            metrics = record["metrics"][0]
+            n = metrics["epochs_run"]
+            assert 1 <= n <= 2 and len(metrics["success"]) == len(metrics["reward"]) == n
+            assert metrics["env_steps"] == [100 * (i + 1) for i in range(n)]  # 1 cycle x 2 episodes x 50 steps
+            reached = metrics["epochs_to_target"]
+            assert record["fitness"] == (1.0 / reached if reached else 0.0)
+            assert record["wall_time"] > 0 and record["worker"]
+    best = yaml.safe_load((out / "best.yaml").read_text())
+    hyper = best["FetchReach-v4"]
+    top = max((r for r in records), key=lambda r: (r["fitness"], -r["eval_id"]))
+    assert hyper["tau"] == pytest.approx(1 - top["params"]["polyak"]) and hyper["gamma"] == top["params"]["gamma"]
+    assert hyper["critic_learning_rate"] == top["params"]["critic_lr"] and hyper["replay_buffer_class"] == "HerReplayBuffer"
+    assert hyper["policy_kwargs"] == "dict(net_arch=[256, 256, 256])" and hyper["train_freq"] == [100, "step"]
+    assert (out / "report" / "ga_progress.png").stat().st_size > 10_000
+    assert "ga-tune report" in (out / "report" / "summary.md").read_text()
+    assert main(["report", str(out)]) == 0
+
+
+def test_aacher_target_tunes_the_ensemble_size_when_given_a_range():
+    spec = get_target("aacher")
+    options = {
+        **spec.option_defaults(),
+        "env": "FetchReach-v4",
+        "n_actors": "1:4",
+        "n_critics": "3",
+        "max_epochs": 2,
+        "n_cycles": 1,
+        "n_batches": 5,
+        "n_test_episodes": 2,
+        "buffer_size": 5000,
+        "batch_size": 64,
+    }
+    space = spec.default_space(**options)
+    assert space.names[-1] == "n_actors" and "n_critics" not in space.names and space.genes[-1].n_levels == 4
+    target = spec.make(**options)
+    params = {
+        "polyak": 0.95,
+        "gamma": 0.98,
+        "critic_lr": 0.001,
+        "actor_lr": 0.001,
+        "random_eps": 0.3,
+        "noise_eps": 0.2,
+        "n_actors": 2,
+    }
+    fitness, metrics = target(params, seed=0)
+    assert 1 <= metrics["epochs_run"] <= 2 and fitness == (
+        1.0 / metrics["epochs_to_target"] if metrics["epochs_to_target"] else 0.0
+    )
+    assert all(q is not None for q in metrics["train_q_mean"])  # AACHER logs train/q_mean
+    zoo = target.best_config(params)["FetchReach-v4"]
+    assert (zoo["n_actors"], zoo["n_critics"], zoo["tau"], zoo["action_l2"]) == (2, 3, 0.05, 1.0)
+
+
+def test_sb3_target_runs_any_algorithm_by_name(tmp_path):
+    spec = get_target("sb3")
+    hyper = tmp_path / "td3.yaml"
+    hyper.write_text("policy_delay: 1\n")
+    options = {
+        **spec.option_defaults(),
+        "env": "FetchReach-v4",
+        "algo": "td3",
+        "hyperparams": str(hyper),
+        "max_epochs": 1,
+        "n_cycles": 1,
+        "n_batches": 2,
+        "n_test_episodes": 1,
+        "buffer_size": 5000,
+        "batch_size": 32,
+    }
+    target = spec.make(**options)
+    fitness, metrics = target({"gamma": 0.9, "random_eps": 0.2}, seed=0)
+    assert metrics["epochs_run"] == 1 and metrics["env_steps"] == [100] and fitness in (0.0, 1.0)
+    zoo = target.best_config({"gamma": 0.9})["FetchReach-v4"]
+    assert zoo["policy_delay"] == 1 and zoo["gamma"] == 0.9 and zoo["replay_buffer_class"] == "HerReplayBuffer"
+    from ga_tune.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="unknown --algo 'tdd3'"):
+        spec.make(**{**options, "algo": "tdd3"})

@@ -1,0 +1,93 @@
+"""Baselines-style epochs on real SB3 models, the "first epoch reaching the target" rule, and BaselinesDDPG."""
+
+import pytest
+from stable_baselines3 import PPO, HerReplayBuffer
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_aacher.epochs import EpochSchedule, default_n_cycles, first_epoch_reaching, train_epochs
+from sb3_aacher.presets import BASELINES_DDPG_HER, BASELINES_NORMALIZE, BaselinesDDPG
+
+
+@pytest.mark.parametrize(
+    ("rates", "threshold", "consecutive", "expected"),
+    [
+        ([0.1, 0.9, 0.5], 0.85, 1, 2),
+        ([0.1, 0.85], 0.85, 1, 2),  # >= threshold
+        ([0.1, 0.9, 0.5, 0.9, 0.95], 0.85, 2, 5),
+        ([0.9, 0.95, 0.99], 0.9, 3, 3),
+        ([0.9, 0.95, 0.8], 0.9, 3, None),
+        ([], 0.85, 1, None),
+    ],
+)
+def test_first_epoch_reaching(rates, threshold, consecutive, expected):
+    assert first_epoch_reaching(rates, threshold, consecutive) == expected
+
+
+def test_schedule_validation_and_defaults():
+    assert (EpochSchedule().n_cycles, EpochSchedule().n_batches, EpochSchedule().n_test_episodes) == (50, 40, 10)
+    assert default_n_cycles("FetchReach-v4") == 10 and default_n_cycles("AuboReach-v0") == 10
+    assert default_n_cycles("FetchPush-v4") == 50
+    with pytest.raises(ValueError, match="n_cycles=0 must be >= 1"):
+        EpochSchedule(n_cycles=0)
+    with pytest.raises(ValueError, match="consecutive=0"):
+        first_epoch_reaching([1.0], 0.5, 0)
+
+
+def ddpg(n_envs, **kwargs):
+    env = VecNormalize(make_vec_env("FetchReach-v4", n_envs=n_envs, seed=0), **BASELINES_NORMALIZE)
+    hyperparams = {**BASELINES_DDPG_HER, "buffer_size": 20_000, **kwargs}
+    return BaselinesDDPG("MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, seed=0, **hyperparams)
+
+
+def test_off_policy_epochs_count_steps_over_all_envs_and_test_with_normalised_obs():
+    model = ddpg(n_envs=2, batch_size=32)
+    eval_env = make_vec_env("FetchReach-v4", n_envs=1, seed=1)
+    schedule = EpochSchedule(n_epochs=2, n_cycles=3, episodes_per_cycle=2, n_batches=4, n_test_episodes=3)
+    history = train_epochs(model, eval_env, schedule)
+    per_epoch = 3 * 2 * 50 * 2  # cycles x episodes x T x envs
+    assert [r.env_steps for r in history] == [per_epoch, 2 * per_epoch]
+    assert [r.episodes for r in history] == [per_epoch // 50, 2 * per_epoch // 50]
+    assert model._n_updates == 2 * 3 * 4  # n_batches gradient steps per cycle
+    assert model.train_freq.frequency == 100 and model.gradient_steps == 4
+    for record in history:
+        assert record.success_rate in {0.0, 1 / 3, 2 / 3, 1.0}  # 3 test episodes
+        assert -50.0 <= record.test_reward <= 0.0 and record.test_q_mean is not None
+    assert history[1].wall_time > history[0].wall_time > 0
+    assert model.get_vec_normalize_env().obs_rms["observation"].count > per_epoch  # stats from training only
+
+
+def test_stop_ends_training_early():
+    model = ddpg(n_envs=1, batch_size=32)
+    history = train_epochs(
+        model,
+        make_vec_env("FetchReach-v4", n_envs=1, seed=1),
+        EpochSchedule(n_epochs=5, n_cycles=1, n_batches=1, n_test_episodes=1),
+        stop=lambda h: len(h) == 2,
+    )
+    assert len(history) == 2 and history[-1].env_steps == 2 * 100
+
+
+def test_separate_learning_rates_survive_training():
+    model = ddpg(n_envs=1, batch_size=32, actor_learning_rate=0.003, critic_learning_rate=0.0004)
+    train_epochs(
+        model,
+        make_vec_env("FetchReach-v4", n_envs=1, seed=1),
+        EpochSchedule(n_epochs=1, n_cycles=1, n_batches=2, n_test_episodes=1),
+    )
+    assert [g["lr"] for g in model.actor.optimizer.param_groups] == [0.003]
+    assert [g["lr"] for g in model.critic.optimizer.param_groups] == [0.0004]
+    assert model.random_eps == 0.3 and model.action_noise._sigma.tolist() == [0.2] * 4 and model.tau == 0.05
+
+
+def test_on_policy_epochs_are_a_number_of_env_steps():
+    model = PPO(
+        "MultiInputPolicy", make_vec_env("FetchReach-v4", n_envs=2, seed=0), n_steps=64, batch_size=64, n_epochs=1, seed=0
+    )
+    history = train_epochs(
+        model,
+        make_vec_env("FetchReach-v4", n_envs=1, seed=1),
+        EpochSchedule(n_epochs=2, steps_per_epoch=256, n_test_episodes=2),
+    )
+    assert [r.env_steps for r in history] == [256, 512]  # 2 rollouts of 64 x 2 envs each
+    assert all(r.test_q_mean is None for r in history)
