@@ -91,7 +91,8 @@ def with_random_actions(algorithm_class: type[OffPolicyAlgorithm]) -> type[OffPo
         # The env may still be an id here: the noise is built once the action space is known.
         init_setup_model = kwargs.pop("_init_setup_model", True)
         algorithm_class.__init__(self, policy, env, *args, _init_setup_model=False, **kwargs)
-        self.action_noise = resolve_action_noise(noise_eps, self.action_noise, self.action_space)
+        if env is not None:  # without an env (SB3's load) the saved noise is restored instead
+            self.action_noise = resolve_action_noise(noise_eps, self.action_noise, self.action_space)
         if init_setup_model:
             self._setup_model()
 

@@ -185,7 +185,8 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
             device=device,
             _init_setup_model=False,
         )
-        self.action_noise = resolve_action_noise(noise_eps, self.action_noise, self.action_space)
+        if env is not None:  # without an env (SB3's load) the saved noise is restored instead
+            self.action_noise = resolve_action_noise(noise_eps, self.action_noise, self.action_space)
         if _init_setup_model:
             self._setup_model()
 

@@ -1,0 +1,92 @@
+"""``aacher-zoo``: rl-zoo3's own trainer, with AACHER and the baselines DDPG in its algorithm table.
+
+rl-zoo3 has no plugin mechanism: its scripts look algorithms up in ``rl_zoo3.utils.ALGOS``. This entry point adds
+
+- ``aacher``: :class:`sb3_aacher.AACHER`;
+- ``ddpg_her``: :class:`sb3_aacher.presets.BaselinesDDPG` (SB3 DDPG with ``random_eps``, ``noise_eps`` and separate
+  actor and critic learning rates, the algorithm that ``ga-tune --target ddpg_her`` tunes and writes ``best.yaml`` for),
+
+registers the Fetch and Aubo env ids, then hands the command line to ``rl_zoo3.cli`` unchanged, so every rl-zoo3 flag works::
+
+    aacher-zoo train --algo aacher --env FetchPush-v4 -conf zoo_configs/aacher.yml --gym-packages aubo_envs
+    aacher-zoo train --algo aacher --variant A20C20 --env FetchPush-v4 -conf zoo_configs/aacher.yml
+    aacher-zoo enjoy --algo aacher --env FetchPush-v4 -f logs/
+
+``--variant A{D}C{P}`` is ours: it sets ``n_actors`` and ``n_critics`` on top of the config (rl-zoo3's
+``-params n_actors:D n_critics:P``). rl-zoo3 is an optional extra (``pip install "sb3-aacher[zoo]"``); it imports
+optuna, which the rest of the package never does. Note that rl-zoo3 itself ``eval``s some string values of its
+YAML files (``policy_kwargs``, ``replay_buffer_kwargs``, ``normalize``) and of ``-params``: only use configs you trust.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+
+VARIANT = re.compile(r"^A(\d+)C(\d+)$")
+
+
+def register_algorithms() -> None:
+    """Add ``aacher`` and ``ddpg_her`` to rl-zoo3's algorithm table (idempotent)."""
+    from rl_zoo3.utils import ALGOS
+
+    from sb3_aacher import AACHER
+    from sb3_aacher.presets import BaselinesDDPG
+
+    ALGOS["aacher"] = AACHER
+    ALGOS["ddpg_her"] = BaselinesDDPG
+
+
+def register_envs() -> None:
+    """Register the Fetch tasks (gymnasium-robotics) and the Aubo tasks, so their ids work without --gym-packages."""
+    import gymnasium as gym
+    import gymnasium_robotics
+
+    import aubo_envs  # noqa: F401  (registers on import)
+
+    gym.register_envs(gymnasium_robotics)
+
+
+def expand_variant(argv: list[str]) -> list[str]:
+    """Replace ``--variant A{D}C{P}`` by rl-zoo3's ``-params n_actors:D n_critics:P`` (merged with any ``-params``)."""
+    if "--variant" not in argv:
+        return list(argv)
+    i = argv.index("--variant")
+    if i + 1 >= len(argv):
+        raise ValueError("--variant needs a value such as A10C10")
+    match = VARIANT.match(argv[i + 1])
+    if match is None or min(int(match[1]), int(match[2])) < 1:
+        raise ValueError(f"--variant {argv[i + 1]!r} must look like A10C10 (D actors, P critics, both >= 1)")
+    rest = argv[:i] + argv[i + 2 :]
+    pairs = [f"n_actors:{int(match[1])}", f"n_critics:{int(match[2])}"]
+    for flag in ("-params", "--hyperparams"):
+        if flag in rest:
+            j = rest.index(flag)
+            return rest[: j + 1] + pairs + rest[j + 1 :]
+    return [*rest, "-params", *pairs]
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        import rl_zoo3.cli
+    except ImportError as exc:
+        print(f"aacher-zoo needs the zoo extra ({exc}): pip install 'sb3-aacher[zoo]'", file=sys.stderr)
+        return 2
+    if not argv or argv[0] in ("-h", "--help"):
+        print(__doc__)
+        return 0
+    try:
+        argv = expand_variant(argv)
+    except ValueError as exc:
+        print(f"aacher-zoo: {exc}", file=sys.stderr)
+        return 2
+    register_algorithms()
+    register_envs()
+    sys.argv = ["rl_zoo3", *argv]
+    rl_zoo3.cli.main()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
