@@ -279,7 +279,7 @@ MlpPolicy = AACHERPolicy
 class MultiInputPolicy(AACHERPolicy):
     """AACHER policy for ``Dict`` observations (goal-conditioned envs with HER): the keys are flattened and concatenated.
 
-    Takes the same parameters as :class:`AACHERPolicy`, with ``CombinedExtractor`` as the default extractor.
+    Takes the parameters of :class:`AACHERPolicy`, with ``CombinedExtractor`` as the default extractor.
     """
 
     def __init__(
@@ -287,31 +287,9 @@ class MultiInputPolicy(AACHERPolicy):
         observation_space: spaces.Dict,
         action_space: spaces.Box,
         lr_schedule: Schedule,
-        n_actors: int = 10,
-        n_critics: int = 10,
-        net_arch: list[int] | None = None,
-        activation_fn: type[nn.Module] = nn.ReLU,
-        layer_norm: bool = False,
         features_extractor_class: type[BaseFeaturesExtractor] = CombinedExtractor,
-        features_extractor_kwargs: dict[str, Any] | None = None,
-        normalize_images: bool = True,
-        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
-        optimizer_kwargs: dict[str, Any] | None = None,
-        share_features_extractor: bool = False,
+        **kwargs: Any,
     ):
         super().__init__(
-            observation_space,
-            action_space,
-            lr_schedule,
-            n_actors=n_actors,
-            n_critics=n_critics,
-            net_arch=net_arch,
-            activation_fn=activation_fn,
-            layer_norm=layer_norm,
-            features_extractor_class=features_extractor_class,
-            features_extractor_kwargs=features_extractor_kwargs,
-            normalize_images=normalize_images,
-            optimizer_class=optimizer_class,
-            optimizer_kwargs=optimizer_kwargs,
-            share_features_extractor=share_features_extractor,
+            observation_space, action_space, lr_schedule, features_extractor_class=features_extractor_class, **kwargs
         )

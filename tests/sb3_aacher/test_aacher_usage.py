@@ -175,3 +175,13 @@ def test_a3c3_her_learns_fetch_reach():
             obs, _, _, infos = eval_env.step(model.predict(env.normalize_obs(obs), deterministic=True)[0])
         successes.append(infos[0]["is_success"])
     assert np.mean(successes) >= 0.9
+
+
+def test_separate_actor_and_critic_learning_rates_hold_through_training():
+    model = AACHER(
+        "MlpPolicy", RecordingEnv(), n_actors=2, n_critics=2, actor_learning_rate=3e-3, critic_learning_rate=4e-4, **small()
+    )
+    model.learn(150)
+    assert model.actor.optimizer.param_groups[0]["lr"] == pytest.approx(3e-3)
+    assert model.critic.optimizer.param_groups[0]["lr"] == pytest.approx(4e-4)
+    assert model.logger.name_to_value["train/critic_learning_rate"] == pytest.approx(4e-4)
