@@ -1,0 +1,188 @@
+"""
+Feature detection and tracking (viso2-style): Shi-Tomasi corners with non-maximum suppression and sub-pixel
+refinement, pyramidal KLT tracking with a forward-backward check, flow-based outlier rejection against the
+neighbours' flow, and rejection of features on dynamic semantic classes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from limo_py.config import LimoConfig
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrackedFeatures:
+    """
+    The features of one frame.
+
+    :param ids: (N,) track ids (a track keeps its id while it is tracked)
+    :param points: (N, 2) pixel positions in this frame
+    :param previous_points: (N, 2) positions in the previous frame (NaN for features detected in this frame)
+    :param labels: (N,) semantic label under each feature (-1 without labels)
+    """
+
+    ids: np.ndarray
+    points: np.ndarray
+    previous_points: np.ndarray
+    labels: np.ndarray
+
+    @property
+    def tracked(self) -> np.ndarray:
+        """:return: boolean mask of features that were also in the previous frame"""
+        return ~np.isnan(self.previous_points[:, 0])
+
+
+def dynamic_fraction(
+    label_image: np.ndarray, points: np.ndarray, dynamic_labels: tuple[int, ...], half_window: int
+) -> np.ndarray:
+    """
+    Fraction of dynamic-class pixels in the (2 half_window + 1)^2 neighbourhood of each point.
+
+    :param label_image: (H, W) label ids
+    :param points: (N, 2) pixel positions
+    :param dynamic_labels: label ids of moving classes
+    :param half_window: half side of the neighbourhood
+    :return: (N,) fractions in [0, 1]
+    """
+    mask = np.isin(label_image, dynamic_labels).astype(np.float32)
+    size = 2 * half_window + 1
+    fraction = cv2.boxFilter(mask, -1, (size, size), normalize=True, borderType=cv2.BORDER_REPLICATE)
+    x = np.clip(np.round(points[:, 0]).astype(int), 0, label_image.shape[1] - 1)
+    y = np.clip(np.round(points[:, 1]).astype(int), 0, label_image.shape[0] - 1)
+    return fraction[y, x]
+
+
+def flow_outliers(
+    previous: np.ndarray, current: np.ndarray, *, neighbours: int, threshold_px: float, max_angle_deg: float
+) -> np.ndarray:
+    """
+    Flow-based outlier rejection against the nearest neighbours (in the previous image): a feature is an outlier
+    when its flow differs from their median flow by more than ``threshold_px`` and points in another direction
+    (by more than ``max_angle_deg``). Only the direction is compared because the flow's length legitimately
+    changes with depth between neighbours at a depth edge (a near road point beside a far tree); a feature that
+    barely moves while its neighbours move by more than the threshold is an outlier too (a stuck track).
+
+    :param previous: (N, 2) positions in the previous frame
+    :param current: (N, 2) positions in the current frame
+    :param neighbours: neighbours compared with
+    :param threshold_px: smallest flow difference counted as an outlier
+    :param max_angle_deg: largest angle between a feature's flow and its neighbours' median flow
+    :return: (N,) boolean outlier mask
+    """
+    n = len(previous)
+    if n <= neighbours:
+        return np.zeros(n, dtype=bool)
+    flow = current - previous
+    _, index = cKDTree(previous).query(previous, k=neighbours + 1)
+    median = np.median(flow[index[:, 1:]], axis=1)
+    deviation = np.linalg.norm(flow - median, axis=1)
+    length, median_length = np.linalg.norm(flow, axis=1), np.linalg.norm(median, axis=1)
+    cos_angle = np.einsum("ij,ij->i", flow, median) / np.maximum(length * median_length, 1e-9)
+    turned = cos_angle < np.cos(np.radians(max_angle_deg))
+    stuck = (length < 0.5) & (median_length > threshold_px)
+    return (deviation > threshold_px) & (turned | stuck)
+
+
+class FeatureTracker:
+    """
+    Tracks corners from frame to frame and tops them up with new detections in empty image regions.
+
+    :param config: the pipeline configuration
+    """
+
+    def __init__(self, config: LimoConfig) -> None:
+        self.config = config
+        self._previous_image: np.ndarray | None = None
+        self._ids = np.zeros(0, dtype=np.int64)
+        self._points = np.zeros((0, 2), dtype=np.float32)
+        self._next_id = 0
+        self._lk = dict(
+            winSize=(config.klt_window_px, config.klt_window_px),
+            maxLevel=config.klt_pyramid_levels,
+            criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03),
+        )
+
+    def track(
+        self, image: np.ndarray, label_image: np.ndarray | None = None, predicted: np.ndarray | None = None
+    ) -> TrackedFeatures:
+        """
+        :param image: the new grey frame
+        :param label_image: its per-pixel labels, or None
+        :param predicted: (N, 2) predicted positions in the new frame of the previous frame's features (in the
+            order of the previous :class:`TrackedFeatures`), the KLT's starting guess; None starts at zero flow
+        :return: the features of the new frame
+        """
+        c = self.config
+        ids = np.zeros(0, dtype=np.int64)
+        points = np.zeros((0, 2), dtype=np.float32)
+        previous = np.zeros((0, 2), dtype=np.float32)
+        if self._previous_image is not None and len(self._points):
+            if predicted is not None and len(predicted) == len(self._points) and np.all(np.isfinite(predicted)):
+                # Start from the motion prior's prediction: at highway speed the flow near the car exceeds what
+                # the pyramid finds from zero, and a tracker started at zero locks onto a wrong, too-short match.
+                guess = predicted.astype(np.float32).reshape(-1, 1, 2).copy()
+                forward, status, _ = cv2.calcOpticalFlowPyrLK(
+                    self._previous_image, image, self._points, guess, flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **self._lk
+                )
+                forward = forward.reshape(-1, 2)
+            else:
+                forward, status, _ = cv2.calcOpticalFlowPyrLK(self._previous_image, image, self._points, None, **self._lk)
+            backward, status_back, _ = cv2.calcOpticalFlowPyrLK(image, self._previous_image, forward, None, **self._lk)
+            height, width = image.shape
+            inside = (forward[:, 0] >= 0) & (forward[:, 0] <= width - 1) & (forward[:, 1] >= 0) & (forward[:, 1] <= height - 1)
+            round_trip = np.linalg.norm(backward - self._points, axis=1)
+            good = (status[:, 0] == 1) & (status_back[:, 0] == 1) & inside & (round_trip < c.max_forward_backward_px)
+            ids, points, previous = self._ids[good], forward[good], self._points[good]
+            outliers = flow_outliers(
+                previous,
+                points,
+                neighbours=c.flow_neighbours,
+                threshold_px=c.flow_outlier_px,
+                max_angle_deg=c.flow_outlier_angle_deg,
+            )
+            ids, points, previous = ids[~outliers], points[~outliers], previous[~outliers]
+        new_points = self._detect(image, points)
+        new_ids = np.arange(self._next_id, self._next_id + len(new_points))
+        self._next_id += len(new_points)
+        ids = np.concatenate([ids, new_ids])
+        previous = np.concatenate([previous, np.full((len(new_points), 2), np.nan, np.float32)])
+        points = np.concatenate([points, new_points]).astype(np.float32)
+        feature_labels = np.full(len(points), -1, dtype=np.int64)
+        if label_image is not None and len(points):
+            keep = dynamic_fraction(label_image, points, c.dynamic_labels, c.semantic_window_px) <= c.dynamic_fraction
+            ids, points, previous = ids[keep], points[keep], previous[keep]
+            x = np.clip(np.round(points[:, 0]).astype(int), 0, image.shape[1] - 1)
+            y = np.clip(np.round(points[:, 1]).astype(int), 0, image.shape[0] - 1)
+            feature_labels = label_image[y, x].astype(np.int64)
+        self._previous_image, self._ids, self._points = image, ids, points
+        return TrackedFeatures(
+            ids=ids, points=points.astype(np.float64), previous_points=previous.astype(np.float64), labels=feature_labels
+        )
+
+    def _detect(self, image: np.ndarray, existing: np.ndarray) -> np.ndarray:
+        c = self.config
+        wanted = c.max_features - len(existing)
+        if wanted < c.max_features // 10:  # top up only when a tenth of the budget is free
+            return np.zeros((0, 2), np.float32)
+        mask = np.full(image.shape, 255, np.uint8)
+        for x, y in np.round(existing).astype(int):
+            cv2.circle(mask, (int(x), int(y)), c.feature_min_distance_px, 0, -1)
+        corners = cv2.goodFeaturesToTrack(
+            image,
+            maxCorners=wanted,
+            qualityLevel=c.feature_quality,
+            minDistance=c.feature_min_distance_px,
+            mask=mask,
+            blockSize=5,
+        )
+        if corners is None:
+            return np.zeros((0, 2), np.float32)
+        corners = cv2.cornerSubPix(
+            image, corners, (4, 4), (-1, -1), (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.01)
+        )
+        return corners.reshape(-1, 2).astype(np.float32)

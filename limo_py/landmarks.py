@@ -1,0 +1,168 @@
+"""
+Landmark selection for the bundle adjustment (dissertation 2.1.4): landmarks seen in enough keyframes of the
+window are initialised (from lidar depth or by triangulation), sorted into near, middle and far bins by depth,
+and each bin keeps at most its maximum count, longest tracks first. Landmarks on vegetation get weight mu.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from limo_py.config import LimoConfig
+from limo_py.keyframes import Keyframe
+
+#: Triangulated landmarks need at least this angle between the two viewing rays.
+MIN_PARALLAX_DEG = 0.5
+#: Triangulated landmarks beyond this depth are dropped as unreliable.
+MAX_TRIANGULATED_DEPTH_M = 150.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class LandmarkSet:
+    """
+    Landmarks and observations for one bundle adjustment.
+
+    :param ids: (L,) track ids
+    :param positions: (L, 3) initial world positions
+    :param weights: (L,) cost weights (mu for vegetation, 1 otherwise)
+    :param bins: (L,) 0 near, 1 middle, 2 far
+    :param obs_keyframe: (O,) keyframe index (in the window) of each observation
+    :param obs_landmark: (O,) landmark index of each observation
+    :param obs_points: (O, 2) observed pixels
+    :param obs_depths: (O,) lidar depths (NaN where none)
+    """
+
+    ids: np.ndarray
+    positions: np.ndarray
+    weights: np.ndarray
+    bins: np.ndarray
+    obs_keyframe: np.ndarray
+    obs_landmark: np.ndarray
+    obs_points: np.ndarray
+    obs_depths: np.ndarray
+
+
+def _back_project(point: np.ndarray, depth: np.ndarray, k_inv: np.ndarray, pose_cw: np.ndarray) -> np.ndarray:
+    camera = (np.c_[point, np.ones(len(point))] @ k_inv.T) * depth[:, None]
+    rotation, translation = pose_cw[:, :3, :3], pose_cw[:, :3, 3]
+    return np.einsum("nji,nj->ni", rotation, camera - translation)
+
+
+def _triangulate(
+    x1: np.ndarray, x2: np.ndarray, pose1: np.ndarray, pose2: np.ndarray, k_inv: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Midpoint triangulation of many point pairs; returns world points and a validity mask."""
+    centre1 = -np.einsum("nji,nj->ni", pose1[:, :3, :3], pose1[:, :3, 3])
+    centre2 = -np.einsum("nji,nj->ni", pose2[:, :3, :3], pose2[:, :3, 3])
+    d1 = np.einsum("nji,nj->ni", pose1[:, :3, :3], np.c_[x1, np.ones(len(x1))] @ k_inv.T)
+    d2 = np.einsum("nji,nj->ni", pose2[:, :3, :3], np.c_[x2, np.ones(len(x2))] @ k_inv.T)
+    d1 /= np.linalg.norm(d1, axis=1, keepdims=True)
+    d2 /= np.linalg.norm(d2, axis=1, keepdims=True)
+    baseline = centre2 - centre1
+    b = np.einsum("ij,ij->i", d1, d2)
+    e, f = np.einsum("ij,ij->i", d1, baseline), np.einsum("ij,ij->i", d2, baseline)
+    denominator = 1.0 - b**2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (e - b * f) / denominator
+        t = (b * e - f) / denominator
+    points = 0.5 * (centre1 + s[:, None] * d1 + centre2 + t[:, None] * d2)
+    valid = (denominator > np.sin(np.radians(MIN_PARALLAX_DEG)) ** 2) & (s > 0) & (t > 0) & (s < MAX_TRIANGULATED_DEPTH_M)
+    return points, valid
+
+
+def select_landmarks(
+    keyframes: list[Keyframe],
+    poses_cw: np.ndarray,
+    camera_matrix: np.ndarray,
+    config: LimoConfig,
+    known_positions: dict[int, np.ndarray],
+) -> LandmarkSet:
+    """
+    :param keyframes: the window's keyframes, oldest first
+    :param poses_cw: (K, 4, 4) their world-to-camera poses
+    :param camera_matrix: 3x3 intrinsics
+    :param config: bin limits, maximum counts, minimum observations and vegetation weight
+    :param known_positions: landmark positions from the previous adjustment, by track id (warm start)
+    :return: the selected landmarks and their observations
+    """
+    k_inv = np.linalg.inv(camera_matrix)
+    obs_kf = np.concatenate([np.full(len(kf.ids), i) for i, kf in enumerate(keyframes)])
+    obs_id = np.concatenate([kf.ids for kf in keyframes])
+    obs_pt = np.concatenate([kf.points for kf in keyframes])
+    obs_depth = np.concatenate([kf.depths for kf in keyframes])
+    obs_label = np.concatenate([kf.labels for kf in keyframes])
+    ids, inverse, counts = np.unique(obs_id, return_inverse=True, return_counts=True)
+    empty = LandmarkSet(
+        ids=np.zeros(0, np.int64),
+        positions=np.zeros((0, 3)),
+        weights=np.zeros(0),
+        bins=np.zeros(0, np.int64),
+        obs_keyframe=np.zeros(0, np.int64),
+        obs_landmark=np.zeros(0, np.int64),
+        obs_points=np.zeros((0, 2)),
+        obs_depths=np.zeros(0),
+    )
+    candidate = counts >= config.min_landmark_observations
+    if not candidate.any():
+        return empty
+
+    n = len(ids)
+    positions = np.full((n, 3), np.nan)
+    # Newest observation with depth per landmark: observations are ordered by keyframe, so the last write wins.
+    with_depth = np.isfinite(obs_depth)
+    newest_depth_obs = np.full(n, -1)
+    newest_depth_obs[inverse[with_depth]] = np.nonzero(with_depth)[0]
+    has_depth = newest_depth_obs >= 0
+    rows = newest_depth_obs[has_depth]
+    positions[has_depth] = _back_project(obs_pt[rows], obs_depth[rows], k_inv, poses_cw[obs_kf[rows]])
+    # Without depth: triangulate between the first and the last observation in the window.
+    first_obs = np.full(n, -1)
+    first_obs[inverse[::-1]] = np.arange(len(obs_id))[::-1]
+    last_obs = np.full(n, -1)
+    last_obs[inverse] = np.arange(len(obs_id))
+    need = candidate & ~has_depth
+    if need.any():
+        a, b = first_obs[need], last_obs[need]
+        points, valid = _triangulate(obs_pt[a], obs_pt[b], poses_cw[obs_kf[a]], poses_cw[obs_kf[b]], k_inv)
+        positions[np.nonzero(need)[0][valid]] = points[valid]
+    for i in np.nonzero(candidate)[0]:
+        known = known_positions.get(int(ids[i]))
+        if known is not None:
+            positions[i] = known
+    usable = candidate & np.all(np.isfinite(positions), axis=1)
+
+    # Depth in the newest keyframe for binning.
+    newest = poses_cw[-1]
+    depth_now = positions @ newest[2, :3] + newest[2, 3]
+    usable &= depth_now > 0
+    bins = np.where(depth_now < config.near_depth_m, 0, np.where(depth_now < config.middle_depth_m, 1, 2))
+    limits = (config.max_landmarks_near, config.max_landmarks_middle, config.max_landmarks_far)
+    keep = np.zeros(n, dtype=bool)
+    for b, limit in enumerate(limits):
+        members = np.nonzero(usable & (bins == b))[0]
+        # Longest tracks first; ties broken by track id (older tracks first) for determinism.
+        order = members[np.lexsort((ids[members], -counts[members]))]
+        keep[order[:limit]] = True
+    if not keep.any():
+        return empty
+
+    vegetation = np.zeros(n)
+    np.add.at(vegetation, inverse, np.isin(obs_label, config.vegetation_labels).astype(np.float64))
+    is_vegetation = vegetation / counts > 0.5
+    weights = np.where(is_vegetation, config.vegetation_weight, 1.0)
+    keep &= weights > 0  # a zero weight removes the landmark from the problem
+    remap = np.full(n, -1)
+    remap[keep] = np.arange(keep.sum())
+    obs_keep = keep[inverse]
+    return LandmarkSet(
+        ids=ids[keep],
+        positions=positions[keep],
+        weights=weights[keep],
+        bins=bins[keep],
+        obs_keyframe=obs_kf[obs_keep],
+        obs_landmark=remap[inverse[obs_keep]],
+        obs_points=obs_pt[obs_keep],
+        obs_depths=obs_depth[obs_keep],
+    )

@@ -1,0 +1,221 @@
+"""The LIMO odometry loop: tracking, lidar depth, frame-to-frame motion, keyframes and bundle adjustment."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm import tqdm
+
+from limo_py.bundle_adjustment import bundle_adjust
+from limo_py.config import LimoConfig
+from limo_py.depth import estimate_depths, index_lidar, project_lidar
+from limo_py.features import FeatureTracker
+from limo_py.ground import fit_ground_plane
+from limo_py.keyframes import Keyframe, KeyframeSelector
+from limo_py.kitti import Calibration, KittiSequence
+from limo_py.landmarks import select_landmarks
+from limo_py.motion import estimate_motion
+
+#: Fewest landmarks worth a bundle adjustment.
+MIN_BA_LANDMARKS = 10
+
+
+class TrackingLostError(RuntimeError):
+    """The odometry cannot continue (too few tracked features, or a non-finite motion)."""
+
+
+@dataclass(kw_only=True)
+class OdometryStats:
+    """
+    Counters of one run.
+
+    :param features: features per frame
+    :param with_depth: features with a lidar depth per frame
+    :param keyframes: frame indices of the keyframes
+    :param ba_runs: bundle adjustments run
+    :param ba_resolves: re-solves after quantile outlier rejection
+    :param seconds: processing time per frame (without reading the files)
+    """
+
+    features: list[int] = field(default_factory=list)
+    with_depth: list[int] = field(default_factory=list)
+    keyframes: list[int] = field(default_factory=list)
+    ba_runs: int = 0
+    ba_resolves: int = 0
+    seconds: list[float] = field(default_factory=list)
+
+    @property
+    def seconds_per_frame(self) -> float:
+        """:return: the mean processing time per frame"""
+        return float(np.mean(self.seconds)) if self.seconds else float("nan")
+
+
+class LimoOdometry:
+    """
+    Online lidar-monocular odometry. Feed frames in order with :meth:`process`; :meth:`poses` gives the
+    trajectory with every frame expressed relative to its (bundle-adjusted) keyframe.
+
+    :param calibration: camera 0 intrinsics and the lidar-to-camera transform
+    :param image_size: (width, height) of the images
+    :param config: all parameters
+    """
+
+    def __init__(self, calibration: Calibration, image_size: tuple[int, int], config: LimoConfig | None = None) -> None:
+        self.config = config or LimoConfig()
+        self.camera_matrix = calibration.camera_matrix
+        self.velo_to_cam = calibration.velo_to_cam
+        self.image_size = image_size
+        self.stats = OdometryStats()
+        self._k_inv = np.linalg.inv(self.camera_matrix)
+        self._tracker = FeatureTracker(self.config)
+        self._selector = KeyframeSelector(self.config)
+        self._rng = np.random.default_rng(self.config.seed)
+        self._window: list[Keyframe] = []
+        self._keyframe_pose: dict[int, np.ndarray] = {}  # frame -> camera-to-world pose of the keyframe
+        self._relative: list[tuple[int, np.ndarray]] = []  # per frame: (reference keyframe, pose relative to it)
+        self._landmark_positions: dict[int, np.ndarray] = {}
+        self._previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # ids, depths, camera-to-world pose
+        self._last_motion = np.eye(4)
+        self._previous_points = np.zeros((0, 2))
+
+    def process(self, image: np.ndarray, scan: np.ndarray, time_s: float, label_image: np.ndarray | None = None) -> np.ndarray:
+        """
+        :param image: grey camera 0 image
+        :param scan: (M, 4) lidar points in the lidar frame
+        :param time_s: timestamp
+        :param label_image: per-pixel semantic labels, or None
+        :return: the current camera-to-world pose estimate (the first frame is the world)
+        :raises TrackingLostError: when too few features are tracked or the motion is not finite
+        """
+        c = self.config
+        start = time.perf_counter()
+        frame = len(self._relative)
+        features = self._tracker.track(image, label_image, self._predict())
+        cloud = project_lidar(scan, self.velo_to_cam, self.camera_matrix, self.image_size, min_depth_m=c.min_depth_m)
+        fitted = fit_ground_plane(
+            cloud,
+            threshold_m=c.ground_ransac_threshold_m,
+            iterations=c.ground_ransac_iterations,
+            max_depth_m=c.ground_max_depth_m,
+            rng=self._rng,
+        )
+        plane, ground_mask = fitted if fitted is not None else (None, np.zeros(len(cloud), dtype=bool))
+        lidar = index_lidar(cloud, self.camera_matrix, self.image_size, ground_mask)
+        depths = estimate_depths(
+            features.points,
+            lidar,
+            self.camera_matrix,
+            c,
+            ground_plane=plane,
+            feature_labels=features.labels if label_image is not None else None,
+        ).depth
+
+        if self._previous is None:
+            pose = np.eye(4)
+        else:
+            previous_ids, previous_depths, previous_pose = self._previous
+            tracked = features.tracked
+            if tracked.sum() < c.min_tracked_features:
+                count = int(tracked.sum())
+                raise TrackingLostError(f"frame {frame}: only {count} features tracked ({c.min_tracked_features=})")
+            depth_before = previous_depths[np.searchsorted(previous_ids, features.ids[tracked])]
+            before, after = features.previous_points[tracked], features.points[tracked]
+            has_depth = np.isfinite(depth_before)
+            points_3d = (np.c_[before[has_depth], np.ones(has_depth.sum())] @ self._k_inv.T) * depth_before[has_depth, None]
+            estimate = estimate_motion(
+                points_3d,
+                after[has_depth],
+                before[~has_depth],
+                after[~has_depth],
+                self.camera_matrix,
+                prior=self._last_motion,
+                reprojection_scale_px=c.motion_reprojection_cauchy_px,
+                epipolar_scale_px=c.motion_epipolar_cauchy_px,
+                min_pnp_points=c.motion_min_pnp_points,
+                max_iterations=c.motion_max_iterations,
+            )
+            if not np.all(np.isfinite(estimate.motion)):
+                raise TrackingLostError(f"frame {frame}: the motion estimate is not finite")
+            self._last_motion = estimate.motion
+            pose = previous_pose @ np.linalg.inv(estimate.motion)
+
+        reference = self._relative[-1][0] if self._relative else frame
+        since_keyframe = np.linalg.inv(self._keyframe_pose[reference]) @ pose if self._keyframe_pose else np.eye(4)
+        if self._selector.is_keyframe(time_s, since_keyframe):
+            pose = self._add_keyframe(
+                Keyframe(frame=frame, ids=features.ids, points=features.points, depths=depths, labels=features.labels), pose
+            )
+            reference = frame
+        self._relative.append((reference, np.linalg.inv(self._keyframe_pose[reference]) @ pose))
+        self._previous = (features.ids, depths, pose)
+        self._previous_points = features.points
+        self.stats.features.append(len(features.ids))
+        self.stats.with_depth.append(int(np.isfinite(depths).sum()))
+        self.stats.seconds.append(time.perf_counter() - start)
+        return pose
+
+    def _predict(self) -> np.ndarray | None:
+        """Where the previous features should appear under the constant-velocity prior (features without depth
+        are predicted at infinity, i.e. by the rotation alone)."""
+        if self._previous is None:
+            return None
+        _, depths, _ = self._previous
+        points = self._previous_points
+        rays = np.c_[points, np.ones(len(points))] @ self._k_inv.T
+        rotation, translation = self._last_motion[:3, :3], self._last_motion[:3, 3]
+        # M (d r) = d (R r + t / d): the direction after the motion, with t / d = 0 for points at infinity.
+        inverse_depth = np.zeros(len(depths))
+        np.divide(1.0, depths, out=inverse_depth, where=np.isfinite(depths))
+        moved = rays @ rotation.T + inverse_depth[:, None] * translation
+        z = np.maximum(moved[:, 2], 1e-3)
+        k = self.camera_matrix
+        return np.stack([k[0, 0] * moved[:, 0] / z + k[0, 2], k[1, 1] * moved[:, 1] / z + k[1, 2]], axis=1)
+
+    def _add_keyframe(self, keyframe: Keyframe, pose: np.ndarray) -> np.ndarray:
+        c = self.config
+        self.stats.keyframes.append(keyframe.frame)
+        self._keyframe_pose[keyframe.frame] = pose
+        self._window = (self._window + [keyframe])[-c.ba_window_keyframes :]
+        if not c.bundle_adjustment or len(self._window) < 3:
+            return pose
+        poses_cw = np.array([np.linalg.inv(self._keyframe_pose[kf.frame]) for kf in self._window])
+        landmarks = select_landmarks(self._window, poses_cw, self.camera_matrix, c, self._landmark_positions)
+        if len(landmarks.ids) < MIN_BA_LANDMARKS:
+            return pose
+        result = bundle_adjust(poses_cw, landmarks, self.camera_matrix, c)
+        if not (np.all(np.isfinite(result.poses_cw)) and np.all(np.isfinite(result.positions))):
+            return pose  # keep the frame-to-frame estimate rather than a diverged adjustment
+        self.stats.ba_runs += 1
+        self.stats.ba_resolves += int(result.resolved)
+        for kf, pose_cw in zip(self._window, result.poses_cw):
+            self._keyframe_pose[kf.frame] = np.linalg.inv(pose_cw)
+        self._landmark_positions = dict(zip(landmarks.ids.tolist(), result.positions))
+        return self._keyframe_pose[keyframe.frame]
+
+    def poses(self) -> np.ndarray:
+        """:return: (N, 4, 4) camera-to-world poses of all frames processed so far"""
+        return np.array([self._keyframe_pose[reference] @ relative for reference, relative in self._relative])
+
+
+def run_sequence(
+    sequence: KittiSequence, config: LimoConfig | None = None, *, max_frames: int | None = None, progress: bool = True
+) -> tuple[np.ndarray, OdometryStats]:
+    """
+    Run the odometry over a KITTI-layout sequence.
+
+    :param sequence: the sequence
+    :param config: parameters (defaults to ``LimoConfig()``)
+    :param max_frames: process only the first frames
+    :param progress: show a progress bar
+    :return: (N, 4, 4) camera-to-world poses and the run's counters
+    :raises TrackingLostError: when the odometry fails
+    """
+    odometry = LimoOdometry(sequence.calibration, sequence.image_size, config)
+    count = len(sequence) if max_frames is None else min(max_frames, len(sequence))
+    for index in tqdm(range(count), desc=f"limo {sequence.name}", unit="frame", disable=not progress):
+        odometry.process(
+            sequence.read_image(index), sequence.read_lidar(index), float(sequence.times[index]), sequence.read_labels(index)
+        )
+    return odometry.poses(), odometry.stats

@@ -1,0 +1,185 @@
+"""Keyframe selection, landmark bins and vegetation weights, and the bundle adjustment with quantile rejection."""
+
+import numpy as np
+import pytest
+
+from limo_py import labels
+from limo_py.bundle_adjustment import bundle_adjust, reprojection_errors
+from limo_py.config import LimoConfig
+from limo_py.keyframes import Keyframe, KeyframeSelector
+from limo_py.landmarks import select_landmarks
+from limo_py.motion import project
+from limo_py.se3 import pose_matrix, rotation_angle_deg
+
+K = np.array([[500.0, 0.0, 320.0], [0.0, 500.0, 120.0], [0.0, 0.0, 1.0]])
+
+
+def _trajectory(n: int) -> np.ndarray:
+    """World-to-camera poses of a camera driving 1 m per keyframe along z while turning slowly."""
+    return np.array([pose_matrix(np.array([0.0, 0.01 * i, 0.0, 0.0, 0.0, -1.0 * i])) for i in range(n)])
+
+
+def _landmarks(rng: np.random.Generator, n: int) -> np.ndarray:
+    return np.c_[rng.uniform(-10, 10, n), rng.uniform(-3, 1.5, n), rng.uniform(8, 35, n)]
+
+
+def _keyframes(poses_cw, points, rng, *, pixel_noise=0.3, outlier_fraction=0.0, depth_fraction=0.6, label_of=None):
+    keyframes = []
+    for k, pose in enumerate(poses_cw):
+        camera = points @ pose[:3, :3].T + pose[:3, 3]
+        uv = project(camera, K) + rng.normal(0, pixel_noise, (len(points), 2))
+        outliers = rng.random(len(points)) < outlier_fraction
+        uv[outliers] += rng.uniform(15, 30, (outliers.sum(), 2)) * rng.choice([-1, 1], (outliers.sum(), 2))
+        depth = np.where(rng.random(len(points)) < depth_fraction, camera[:, 2] + rng.normal(0, 0.03, len(points)), np.nan)
+        point_labels = np.full(len(points), labels.BUILDING) if label_of is None else label_of
+        keyframes.append(Keyframe(frame=3 * k, ids=np.arange(len(points)), points=uv, depths=depth, labels=point_labels))
+    return keyframes
+
+
+def _perturb(poses_cw, rng, rotation_deg=0.3, translation_m=0.05):
+    out = poses_cw.copy()
+    for i in range(1, len(out)):
+        delta = pose_matrix(np.r_[rng.normal(0, np.radians(rotation_deg), 3), rng.normal(0, translation_m, 3)])
+        out[i] = delta @ out[i]
+    return out
+
+
+def _pose_errors(estimate, truth):
+    errors = [np.linalg.inv(t) @ e for e, t in zip(estimate, truth)]
+    return max(np.linalg.norm(e[:3, 3]) for e in errors), max(rotation_angle_deg(e) for e in errors)
+
+
+def test_bundle_adjustment_recovers_motion_and_structure_despite_outliers():
+    rng = np.random.default_rng(0)
+    truth = _trajectory(6)
+    points = _landmarks(rng, 300)
+    keyframes = _keyframes(truth, points, rng, outlier_fraction=0.08)
+    start = _perturb(truth, rng)
+    config = LimoConfig(outlier_rejection_quantile=0.9)
+    landmarks = select_landmarks(keyframes, start, K, config, {})
+    assert len(landmarks.ids) == 300
+    result = bundle_adjust(start, landmarks, K, config)
+    translation_error, rotation_error = _pose_errors(result.poses_cw, truth)
+    start_translation, _ = _pose_errors(start, truth)
+    assert translation_error < 0.02 < start_translation
+    assert rotation_error < 0.05
+    assert np.median(np.linalg.norm(result.positions - points[landmarks.ids], axis=1)) < 0.05
+    # The quantile rejection dropped the worst 10 %: most injected outliers, hardly any good observations.
+    # (A landmark initialised from an outlier can settle on it, so not every outlier is caught.)
+    errors_at_truth = reprojection_errors(truth, points[landmarks.ids], landmarks, K)
+    injected = errors_at_truth > 10.0
+    assert result.resolved
+    assert (~result.inliers[injected]).mean() > 0.6
+    assert (~result.inliers[~injected]).mean() < 0.05
+    assert result.inliers.mean() == pytest.approx(0.9, abs=0.01)
+    assert result.cost_after < result.cost_before
+
+
+def test_quantile_one_keeps_every_observation_and_skips_the_resolve():
+    rng = np.random.default_rng(1)
+    truth = _trajectory(4)
+    points = _landmarks(rng, 100)
+    keyframes = _keyframes(truth, points, rng)
+    config = LimoConfig(outlier_rejection_quantile=1.0)
+    landmarks = select_landmarks(keyframes, _perturb(truth, rng), K, config, {})
+    result = bundle_adjust(_perturb(truth, rng), landmarks, K, config)
+    assert result.inliers.all() and not result.resolved
+
+
+def test_depth_cost_fixes_the_scale():
+    # Without depth the problem's scale comes from the scale term only; with lidar depth the poses are metric
+    # even from a start whose translations are all 10 % too short.
+    rng = np.random.default_rng(2)
+    truth = _trajectory(5)
+    points = _landmarks(rng, 200)
+    keyframes = _keyframes(truth, points, rng, depth_fraction=0.7)
+    start = truth.copy()
+    start[:, :3, 3] *= 0.9
+    config = LimoConfig(ba_scale_weight=0.0, outlier_rejection_quantile=1.0)
+    landmarks = select_landmarks(keyframes, start, K, config, {})
+    result = bundle_adjust(start, landmarks, K, config)
+    assert _pose_errors(result.poses_cw, truth)[0] < 0.02
+
+
+def test_landmark_bins_keep_at_most_their_maximum_longest_tracks_first():
+    rng = np.random.default_rng(3)
+    truth = _trajectory(4)
+    near = np.c_[rng.uniform(-2, 2, 60), rng.uniform(-1, 1, 60), rng.uniform(6, 10, 60)]
+    middle = np.c_[rng.uniform(-4, 4, 60), rng.uniform(-1, 1, 60), rng.uniform(16, 22, 60)]
+    far = np.c_[rng.uniform(-8, 8, 60), rng.uniform(-1, 1, 60), rng.uniform(30, 40, 60)]
+    points = np.concatenate([near, middle, far])
+    keyframes = _keyframes(truth, points, rng, depth_fraction=1.0)
+    # Landmarks 0..9 are missing from the first keyframe: shorter tracks, picked last.
+    first = keyframes[0]
+    keep = first.ids >= 10
+    keyframes[0] = Keyframe(
+        frame=0, ids=first.ids[keep], points=first.points[keep], depths=first.depths[keep], labels=first.labels[keep]
+    )
+    # Depths are measured in the newest keyframe, 3 m further along: near < 12 m, middle < 25 m.
+    config = LimoConfig(max_landmarks_near=40, max_landmarks_middle=25, max_landmarks_far=0)
+    landmarks = select_landmarks(keyframes, truth, K, config, {})
+    assert np.bincount(landmarks.bins, minlength=3).tolist() == [40, 25, 0]
+    near_ids = landmarks.ids[landmarks.bins == 0]
+    assert np.all(near_ids >= 10)  # 50 full-length near tracks exist, so the 10 short ones are left out
+    assert np.all((landmarks.ids[landmarks.bins == 1] >= 60) & (landmarks.ids[landmarks.bins == 1] < 120))
+    none = select_landmarks(keyframes, truth, K, config.replace(max_landmarks_near=0, max_landmarks_middle=0), {})
+    assert len(none.ids) == 0 and len(none.obs_keyframe) == 0
+
+
+def test_vegetation_landmarks_get_weight_mu_and_zero_removes_them():
+    rng = np.random.default_rng(4)
+    truth = _trajectory(3)
+    points = _landmarks(rng, 100)
+    label_of = np.where(np.arange(100) < 30, labels.VEGETATION, labels.BUILDING)
+    keyframes = _keyframes(truth, points, rng, label_of=label_of)
+    landmarks = select_landmarks(keyframes, truth, K, LimoConfig(vegetation_weight=0.25), {})
+    np.testing.assert_allclose(landmarks.weights, np.where(landmarks.ids < 30, 0.25, 1.0))
+    without = select_landmarks(keyframes, truth, K, LimoConfig(vegetation_weight=0.0), {})
+    assert without.ids.min() == 30 and len(without.ids) == 70
+
+
+def test_a_low_vegetation_weight_protects_the_poses_from_swaying_trees():
+    rng = np.random.default_rng(5)
+    truth = _trajectory(5)
+    points = _landmarks(rng, 240)
+    label_of = np.where(np.arange(240) < 120, labels.VEGETATION, labels.BUILDING)
+    keyframes = _keyframes(truth, points, rng, label_of=label_of, depth_fraction=0.5)
+    # Wind: the vegetation observations of each keyframe are shifted together by a few pixels.
+    for k, kf in enumerate(keyframes):
+        shift = np.where(label_of[:, None] == labels.VEGETATION, np.array([[2.5, 0.0]]) * (k % 2 * 2 - 1), 0.0)
+        keyframes[k] = Keyframe(frame=kf.frame, ids=kf.ids, points=kf.points + shift, depths=kf.depths, labels=kf.labels)
+    start = _perturb(truth, rng)
+    errors = {}
+    for mu in (1.0, 0.05):
+        config = LimoConfig(vegetation_weight=mu, outlier_rejection_quantile=1.0)
+        landmarks = select_landmarks(keyframes, start, K, config, {})
+        errors[mu] = _pose_errors(bundle_adjust(start, landmarks, K, config).poses_cw, truth)[1]
+    assert errors[0.05] < 0.5 * errors[1.0]
+
+
+def test_keyframe_selection_rejects_standstill_and_keeps_one_every_interval():
+    selector = KeyframeSelector(
+        LimoConfig(keyframe_interval_s=0.3, keyframe_min_translation_m=0.1, keyframe_max_rotation_deg=5.0)
+    )
+    moved = pose_matrix(np.array([0, 0, 0, 0, 0, 1.0]))
+    assert selector.is_keyframe(0.0, np.eye(4))  # the first frame
+    assert not selector.is_keyframe(0.1, moved)  # too soon
+    assert not selector.is_keyframe(0.5, np.eye(4))  # due, but the car stands still
+    assert selector.is_keyframe(0.5, moved)
+    assert not selector.is_keyframe(0.6, moved)
+    turned = pose_matrix(np.array([0, np.radians(8.0), 0, 0, 0, 0.5]))
+    assert selector.is_keyframe(0.7, turned)  # a fast turn forces a keyframe early
+
+
+def test_scipy_solver_lowers_the_cost_on_the_same_problem():
+    rng = np.random.default_rng(6)
+    truth = _trajectory(4)
+    points = _landmarks(rng, 80)
+    keyframes = _keyframes(truth, points, rng)
+    start = _perturb(truth, rng)
+    config = LimoConfig(ba_solver="scipy", ba_max_iterations=20, outlier_rejection_quantile=1.0)
+    landmarks = select_landmarks(keyframes, start, K, config, {})
+    result = bundle_adjust(start, landmarks, K, config)
+    assert result.cost_after < 0.5 * result.cost_before
+    with pytest.raises(ValueError, match="ba_solver='ceres' must be"):
+        LimoConfig(ba_solver="ceres")

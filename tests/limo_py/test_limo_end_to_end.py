@@ -1,0 +1,139 @@
+"""End to end: limo-synth, limo-run and limo-eval on a short synthetic sequence, CLI errors, and a tiny GA-LIMO run."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from limo_py.cli import eval_main, run_main, synth_main
+from limo_py.config import LimoConfig
+from limo_py.kitti import KittiSequence, read_poses
+from limo_py.metrics import ape_rmse, kitti_errors
+from limo_py.pipeline import TrackingLostError, run_sequence
+
+FRAMES = 40  # 4 s of the straight street at ~12 m/s: about 48 m
+# The segment lengths are scaled down from KITTI's 100..800 m to fit the short sequence.
+LENGTHS = ["10", "20", "40"]
+# Thresholds for this sequence (measured: t_err ~0.3-0.6 %, APE ~0.05 m); generous against platform noise.
+MAX_T_ERR_PERCENT = 2.0
+MAX_APE_M = 0.3
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("kitti")
+    code = synth_main([str(root), "--preset", "04", "--frames", str(FRAMES), "--seed", "2", "--scale", "0.5", "--no-progress"])
+    assert code == 0
+    return root
+
+
+@pytest.fixture(scope="module")
+def run_output(dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "04.txt"
+    assert run_main([str(dataset / "sequences" / "04"), "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def test_limo_run_stays_below_the_stated_translation_error(dataset, run_output):
+    estimate = read_poses(run_output)
+    truth = read_poses(dataset / "poses" / "04.txt")
+    assert len(estimate) == FRAMES
+    t_err, r_err = kitti_errors([(truth, estimate)], lengths=[float(x) for x in LENGTHS])
+    assert t_err < MAX_T_ERR_PERCENT
+    assert ape_rmse(truth, estimate) < MAX_APE_M
+    # The trajectory really moved: not a trivial all-identity answer.
+    assert np.linalg.norm(estimate[-1, :3, 3]) > 40.0
+
+
+def test_bundle_adjustment_and_labels_are_used(dataset):
+    sequence = KittiSequence(dataset / "sequences" / "04")
+    _, stats = run_sequence(sequence, LimoConfig(), max_frames=20, progress=False)
+    assert stats.ba_runs > 0 and stats.ba_resolves > 0
+    assert np.mean(stats.with_depth) > 50
+    assert stats.keyframes[:3] == [0, 3, 6]  # one keyframe every 0.3 s at 10 Hz
+
+
+def test_limo_eval_prints_the_errors_and_writes_the_plots(dataset, run_output, tmp_path, capsys):
+    code = eval_main(
+        ["--gt", str(dataset / "poses" / "04.txt"), "--est", str(run_output), "--plots", str(tmp_path), "--lengths", *LENGTHS]
+    )
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "t_err" in printed and "deg/100m" in printed and "APE RMSE" in printed
+    t_err = float(printed.split("t_err")[1].split("%")[0])
+    truth, estimate = read_poses(dataset / "poses" / "04.txt"), read_poses(run_output)
+    assert t_err == pytest.approx(kitti_errors([(truth, estimate)], lengths=[10.0, 20.0, 40.0])[0], abs=1e-3)
+    assert (tmp_path / "04_trajectory.png").stat().st_size > 1000
+    assert (tmp_path / "04_errors.png").stat().st_size > 1000
+
+
+def test_clis_exit_2_with_one_line_naming_the_problem(dataset, tmp_path, capsys):
+    broken = tmp_path / "sequences" / "04"
+    shutil.copytree(dataset / "sequences" / "04", broken)
+    (broken / "calib.txt").write_text("P0: 1 2\n")
+    with pytest.raises(SystemExit) as error:
+        run_main([str(broken), "--out", str(tmp_path / "x.txt")])
+    assert error.value.code == 2
+    message = capsys.readouterr().err.strip()
+    assert message.count("\n") == 0 and "calib.txt:1: P0 needs 12 finite numbers" in message
+    with pytest.raises(SystemExit) as error:
+        run_main([str(dataset / "sequences" / "04"), "--out", str(tmp_path / "x.txt"), "--set", "vegetation_weight=2"])
+    assert error.value.code == 2 and "vegetation_weight=2 must be in [0, 1]" in capsys.readouterr().err
+    short = tmp_path / "short.txt"
+    short.write_text("1 0 0 0 0 1 0 0 0 0 1 0\n" * 3)
+    with pytest.raises(SystemExit) as error:
+        eval_main(["--gt", str(dataset / "poses" / "04.txt"), "--est", str(short)])
+    assert error.value.code == 2 and "has 3 poses but" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as error:
+        synth_main([str(tmp_path / "s"), "--frames", "1"])
+    assert error.value.code == 2 and "frames=1 must be >= 2" in capsys.readouterr().err
+
+
+def test_lost_tracking_raises(dataset):
+    sequence = KittiSequence(dataset / "sequences" / "04")
+    with pytest.raises(TrackingLostError, match="features tracked"):
+        run_sequence(sequence, LimoConfig(min_tracked_features=100000), max_frames=3, progress=False)
+
+
+def test_ga_target_fitness_is_one_over_the_mean_error(dataset):
+    from limo_py.ga_target import TARGET, LimoFitness
+
+    space = TARGET.default_space()
+    assert space.names == (
+        "outlier_rejection_quantile",
+        "max_landmarks_near",
+        "max_landmarks_middle",
+        "max_landmarks_far",
+        "vegetation_weight",
+    )
+    fitness = LimoFitness(sequences=[str(dataset / "04")], metric="ape", max_frames=12)
+    params = {
+        "outlier_rejection_quantile": 0.95,
+        "max_landmarks_near": 400,
+        "max_landmarks_middle": 400,
+        "max_landmarks_far": 400,
+        "vegetation_weight": 0.9,
+    }
+    value, metrics = fitness(params, seed=0)
+    assert value == pytest.approx(1.0 / metrics["04"]["ape_rmse_m"])
+    with pytest.raises(ValueError, match="not LimoConfig parameters"):
+        fitness({"delta": 0.5}, seed=0)
+
+
+def test_tiny_ga_tune_run_completes(dataset, tmp_path):
+    from ga_tune.cli import main as ga_main
+
+    out = tmp_path / "ga"
+    argv = [
+        "--target", "limo", "--sequences", str(dataset / "04"), "--max-frames", "12", "--lengths", "5", "10",
+        "--mode", "generational", "--population", "2", "--generations", "1", "--executor", "serial",
+        "--out", str(out), "--no-progress", "--no-report",
+    ]  # fmt: skip
+    assert ga_main(argv) == 0
+    records = [json.loads(line) for line in (out / "journal.jsonl").read_text().splitlines()]
+    assert len(records) >= 2
+    ok = [r for r in records if r["status"] == "ok"]
+    assert ok, [r.get("error") for r in records]
+    assert all(r["fitness"] > 0 for r in ok)
+    assert (out / "best.yaml").exists()
