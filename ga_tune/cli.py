@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -24,7 +25,7 @@ from ga_tune.targets import TargetSpec, available_targets, get_target
 DESCRIPTION = """Genetic-algorithm hyperparameter tuner (GA+DDPG+HER and friends), without Optuna.
 
 commands:
-  ga-tune --target NAME [flags] --out DIR   start a run
+  ga-tune --target NAME [flags] [--out DIR] start a run
   ga-tune resume DIR [--workers N]          continue a run after a crash or kill -9, losing and repeating nothing
   ga-tune report DIR                        print the best evaluations and write DIR/report/ga_progress.png
 
@@ -67,7 +68,9 @@ def build_parser(spec: TargetSpec | None) -> argparse.ArgumentParser:
     )
     run = parser.add_argument_group("run")
     run.add_argument("--target", help="what to tune (see the list below; required unless --config names it)")
-    run.add_argument("--out", help="run directory to create: config, journal, checkpoint, best.yaml, report (required)")
+    run.add_argument(
+        "--out", help="run directory to create: config, journal, checkpoint, best.yaml, report (default: runs/ga-TARGET-TIME)"
+    )
     run.add_argument("--config", dest="config_file", help="YAML settings in the format of a run's config.yaml")
     run.add_argument("--space", dest="space_file", help="YAML search space (gene name -> {type, low, high, step|levels})")
     run.add_argument("--no-report", action="store_true", help="do not print the report and write the plots at the end")
@@ -125,7 +128,9 @@ def _start(argv: list[str]) -> int:
     if spec is None:
         parser.error("--target is required (or a --config file with 'target:')")
     if not args.out:
-        parser.error("--out DIR is required")
+        # A fresh folder per run, so the command works without --out and never resumes or overwrites by accident.
+        args.out = f"runs/ga-{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+        print(f"ga-tune: writing the run to {args.out} (choose with --out DIR)")
 
     explicit = _explicit(parser, argv)
     target_dests = set(spec.option_defaults())

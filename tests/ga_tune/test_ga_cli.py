@@ -238,3 +238,14 @@ def test_python_targets_start_without_torch_sb3_limo_or_zoo():
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_without_out_a_fresh_run_folder_is_made(tmp_path, monkeypatch, capsys, space_file):
+    monkeypatch.chdir(tmp_path)
+    argv = python_args(space_file, tmp_path, "--population", "4", "--generations", "1", "--executor", "serial")
+    i = argv.index("--out")
+    del argv[i : i + 2]
+    assert main(argv) == 0
+    assert "choose with --out DIR" in capsys.readouterr().out
+    (run_dir,) = (tmp_path / "runs").iterdir()
+    assert run_dir.name.startswith("ga-python-") and (run_dir / "journal.jsonl").is_file()
