@@ -54,9 +54,10 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3 import HerReplayBuffer
     from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
     from sb3_aacher import AACHER
+    from sb3_aacher.common.normalize import GoalVecNormalize
 
     gym.register_envs(gymnasium_robotics)
     try:
@@ -72,8 +73,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"aacher-demo: cannot make --env {args.env!r}: {exc}", file=sys.stderr)
         return 2
     # Running mean/std normalisation of observations and goals (clip 5), as the paper's DDPG+HER does.
-    env = VecNormalize(DummyVecEnv([lambda: gym.make(args.env)]), norm_obs=True, norm_reward=False, clip_obs=5.0)
-    eval_env = VecNormalize(
+    env = GoalVecNormalize(DummyVecEnv([lambda: gym.make(args.env)]), norm_obs=True, norm_reward=False, clip_obs=5.0)
+    eval_env = GoalVecNormalize(
         DummyVecEnv([lambda: Monitor(gym.make(args.env))]), training=False, norm_obs=True, norm_reward=False, clip_obs=5.0
     )
 

@@ -12,7 +12,9 @@ registers the Fetch and Aubo env ids, then hands the command line to ``rl_zoo3.c
     aacher-zoo train --algo aacher --variant A20C20 --env FetchPush-v4 -conf zoo_configs/aacher.yml
     aacher-zoo enjoy --algo aacher --env FetchPush-v4 -f logs/
 
-``--variant A{D}C{P}`` is ours: it sets ``n_actors`` and ``n_critics`` on top of the config (rl-zoo3's
+``normalize: ...`` in a config builds :class:`sb3_aacher.common.normalize.GoalVecNormalize` (the desired goal uses
+the achieved goal's statistics, as baselines does). ``--variant A{D}C{P}`` is ours: it sets ``n_actors`` and
+``n_critics`` on top of the config (rl-zoo3's
 ``-params n_actors:D n_critics:P``). rl-zoo3 is an optional extra (``pip install "sb3-aacher[zoo]"``); it imports
 optuna, which the rest of the package never does. Note that rl-zoo3 itself ``eval``s some string values of its
 YAML files (``policy_kwargs``, ``replay_buffer_kwargs``, ``normalize``) and of ``-params``: only use configs you trust.
@@ -27,14 +29,21 @@ VARIANT = re.compile(r"^A(\d+)C(\d+)$")
 
 
 def register_algorithms() -> None:
-    """Add ``aacher`` and ``ddpg_her`` to rl-zoo3's algorithm table (idempotent)."""
+    """Add ``aacher`` and ``ddpg_her`` to rl-zoo3's algorithm table, and its ``normalize`` to goal-aware (idempotent).
+
+    rl-zoo3 builds ``VecNormalize`` by name in its experiment manager; :class:`GoalVecNormalize` is the same for
+    non-goal envs, and for goal envs keeps a fixed desired goal from collapsing HER's relabelled goals.
+    """
+    import rl_zoo3.exp_manager
     from rl_zoo3.utils import ALGOS
 
     from sb3_aacher import AACHER
+    from sb3_aacher.common.normalize import GoalVecNormalize
     from sb3_aacher.presets import BaselinesDDPG
 
     ALGOS["aacher"] = AACHER
     ALGOS["ddpg_her"] = BaselinesDDPG
+    rl_zoo3.exp_manager.VecNormalize = GoalVecNormalize
 
 
 def register_envs() -> None:

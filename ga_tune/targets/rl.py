@@ -149,14 +149,14 @@ def import_env_modules(settings: RLSettings) -> None:
 def make_envs(settings: RLSettings, seed: int, *, normalize: bool) -> tuple[Any, Any]:
     """The training VecEnv (``VecNormalize`` on observations if ``normalize``) and a separate test VecEnv."""
     from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import VecNormalize
 
+    from sb3_aacher.common.normalize import GoalVecNormalize
     from sb3_aacher.presets import BASELINES_NORMALIZE
 
     import_env_modules(settings)
     env = make_vec_env(settings.env, n_envs=settings.n_envs, seed=seed)
     if normalize:
-        env = VecNormalize(env, **BASELINES_NORMALIZE)
+        env = GoalVecNormalize(env, **BASELINES_NORMALIZE)
     eval_env = make_vec_env(settings.env, n_envs=1, seed=seed + 10_000)
     return env, eval_env
 

@@ -81,6 +81,12 @@ def test_aacher_zoo_trains_a_variant(tmp_path):
     model = AACHER.load(tmp_path / "aacher" / "FetchReach-v4_1" / "FetchReach-v4.zip", env=gym.make("FetchReach-v4"))
     assert (model.n_actors, model.n_critics) == (2, 3)
     assert model.num_timesteps == 200
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_aacher.common.normalize import GoalVecNormalize
+
+    stats = VecNormalize.load(tmp_path / "aacher" / "FetchReach-v4_1" / "FetchReach-v4" / "vecnormalize.pkl", model.get_env())
+    assert isinstance(stats, GoalVecNormalize)  # rl-zoo3 normalised with the goal-aware wrapper
 
 
 def test_ga_best_yaml_trains_directly_with_rl_zoo(tmp_path):

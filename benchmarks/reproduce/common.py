@@ -1,0 +1,495 @@
+"""What the reproduction scripts share: the run target, the seed runner, the floor, the plots and the tables.
+
+A run is one (setting, seed) pair: a :class:`RunSpec` (algorithm, env, epoch schedule, hyperparameters) called with
+a seed builds the env and the model, trains epoch by epoch (:func:`sb3_aacher.epochs.train_epochs`) and returns the
+per-epoch curves. :func:`run_all` submits every (setting, seed) pair that is not yet in the results JSONL to one
+ga_tune executor at once, so the seeds run in parallel (2 processes here, a Dask cluster for the full protocol),
+and appends each finished run to the JSONL as it arrives: a rerun skips the finished pairs.
+
+The scripts live outside the installed packages; they import this module as ``common`` with their own folder on
+``sys.path`` (an installed dependency already owns the name ``benchmarks``). Dask workers of a cluster need the
+same: start them with ``PYTHONPATH=<repo>/benchmarks/reproduce``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import copy
+import hashlib
+import json
+import math
+import sys
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+ZOO_CONFIGS = ROOT / "zoo_configs"
+
+#: every env a reproduction script knows (Fetch via gymnasium-robotics, the rest via ``import aubo_envs``)
+KNOWN_ENVS = (
+    "FetchReach-v4",
+    "FetchPush-v4",
+    "FetchPickAndPlace-v4",
+    "FetchSlide-v4",
+    "AuboReach-v0",
+    "AuboReachFixed-v0",
+    "DoorOpening-v0",
+)
+
+#: algorithm names a :class:`RunSpec` accepts
+ALGORITHMS = ("baselines_ddpg", "aacher", "ddpg", "ppo", "a2c")
+
+#: what the executor's forkserver imports once
+PRELOAD = (
+    "torch",
+    "stable_baselines3",
+    "gymnasium",
+    "gymnasium_robotics",
+    "sb3_aacher.epochs",
+    "sb3_aacher.presets",
+    "common",
+)
+
+# rl-zoo3 keys that describe the schedule or the env, not the model: the RunSpec's schedule replaces them
+_SCHEDULE_KEYS = {"n_timesteps", "policy", "n_envs", "train_freq", "gradient_steps", "normalize", "replay_buffer_class"}
+
+
+class UsageError(Exception):
+    """Bad command-line input: the scripts print it and exit with status 2."""
+
+
+def parse_zoo_value(value: Any) -> Any:
+    """An rl-zoo3 value with its ``"dict(key=literal, ...)"`` strings turned into dicts, without ``eval``.
+
+    ``"dict(net_arch=[256, 256], layer_norm=False)"`` -> ``{"net_arch": [256, 256], "layer_norm": False}``; anything
+    else is returned as it is. Only keyword arguments that are Python literals are accepted.
+    """
+    if not (isinstance(value, str) and value.startswith("dict(")):
+        return value
+    call = ast.parse(value, mode="eval").body
+    if not (isinstance(call, ast.Call) and isinstance(call.func, ast.Name) and call.func.id == "dict" and not call.args):
+        raise ValueError(f"not a dict(...) of keywords: {value!r}")
+    return {keyword.arg: ast.literal_eval(keyword.value) for keyword in call.keywords}
+
+
+def zoo_hyperparams(config_file: str, env_id: str) -> dict[str, Any]:
+    """The model keywords of ``zoo_configs/<config_file>`` for ``env_id`` (schedule keys dropped, strings parsed)."""
+    with open(ZOO_CONFIGS / config_file) as f:
+        configs = yaml.safe_load(f)
+    if env_id not in configs:
+        raise UsageError(f"{config_file} has no entry for {env_id}; it has {', '.join(configs)}")
+    return {key: parse_zoo_value(value) for key, value in configs[env_id].items() if key not in _SCHEDULE_KEYS}
+
+
+def zoo_gradient_steps(config_file: str, env_id: str) -> int:
+    """The ``gradient_steps`` (gradient steps per cycle) of ``zoo_configs/<config_file>`` for ``env_id``."""
+    with open(ZOO_CONFIGS / config_file) as f:
+        return int(yaml.safe_load(f)[env_id]["gradient_steps"])
+
+
+def import_envs() -> None:
+    """Register the Fetch envs (gymnasium-robotics) and the Aubo envs."""
+    import gymnasium as gym
+    import gymnasium_robotics
+
+    import aubo_envs  # noqa: F401  (registers AuboReach-v0, AuboReachFixed-v0, DoorOpening-v0...)
+
+    gym.register_envs(gymnasium_robotics)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One setting on one env; ``spec(params, seed)`` trains it with ``seed`` (a ga_tune target, picklable).
+
+    :param setting: the name in the tables, e.g. ``"DDPG+HER"`` or ``"A10C10"``
+    :param algo: one of :data:`ALGORITHMS`: ``baselines_ddpg`` (:class:`sb3_aacher.presets.BaselinesDDPG`),
+        ``aacher`` (:class:`sb3_aacher.AACHER`), or SB3's ``ddpg``, ``ppo``, ``a2c``
+    :param env_id: gymnasium id
+    :param schedule: keywords of :class:`sb3_aacher.epochs.EpochSchedule`
+    :param hyperparams: model keywords (``replay_buffer_class`` is set from ``her``)
+    :param her: relabel with ``HerReplayBuffer`` (off-policy algorithms only)
+    :param n_envs: training envs (workers); env steps are counted over all of them
+    :param threshold: stop at the first epoch whose test success rate is ``>= threshold`` (``None``: run all epochs)
+    :param final_test_episodes: after training, test this many more episodes (0: none)
+    :param action_noise: std of SB3's ``NormalActionNoise`` (for plain SB3 ``ddpg``; ``None``: none)
+    :param norm_obs_keys: the observation keys ``VecNormalize`` normalises (``None``: all). With a fixed goal the
+        running variance of ``desired_goal`` collapses to ~0, and every HER-relabelled goal is then normalised to the
+        +-5 clip; ``("observation",)`` leaves the goals raw
+    """
+
+    setting: str
+    algo: str
+    env_id: str
+    schedule: dict[str, int] = field(default_factory=dict)
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    her: bool = True
+    n_envs: int = 1
+    threshold: float | None = None
+    final_test_episodes: int = 0
+    action_noise: float | None = None
+    norm_obs_keys: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGORITHMS:
+            raise ValueError(f"algo={self.algo!r} is not one of {', '.join(ALGORITHMS)}")
+
+    @property
+    def config_hash(self) -> str:
+        """A short hash of everything but the setting's name: a changed schedule is a different run."""
+        config = {k: v for k, v in asdict(self).items() if k != "setting"}
+        return hashlib.sha1(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()[:10]
+
+    def key(self, seed: int) -> str:
+        """The resume key of this spec with ``seed``."""
+        return f"{self.setting}|{self.env_id}|{self.config_hash}|{seed}"
+
+    def _model(self, env: Any, seed: int) -> Any:
+        from stable_baselines3 import A2C, DDPG, PPO, HerReplayBuffer
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        from sb3_aacher import AACHER
+        from sb3_aacher.presets import BaselinesDDPG
+
+        classes = {"baselines_ddpg": BaselinesDDPG, "aacher": AACHER, "ddpg": DDPG, "ppo": PPO, "a2c": A2C}
+        kwargs = copy.deepcopy(self.hyperparams)  # SB3 edits the nested dicts it is given
+        if self.algo in ("baselines_ddpg", "aacher", "ddpg"):
+            kwargs["replay_buffer_class"] = HerReplayBuffer if self.her else None
+            if not self.her:
+                kwargs.pop("replay_buffer_kwargs", None)
+        if self.action_noise is not None:
+            n_actions = env.action_space.shape[0]
+            kwargs["action_noise"] = NormalActionNoise(np.zeros(n_actions), self.action_noise * np.ones(n_actions))
+        return classes[self.algo]("MultiInputPolicy", env, seed=seed, device="cpu", **kwargs)
+
+    def __call__(self, params: dict[str, Any], seed: int) -> tuple[float, dict[str, Any]]:
+        """Train with ``seed``; fitness is the last test success rate, metrics the per-epoch curves."""
+        import torch
+        from stable_baselines3.common.env_util import make_vec_env
+
+        from sb3_aacher.common.normalize import GoalVecNormalize
+        from sb3_aacher.epochs import EpochSchedule, evaluate, first_epoch_reaching, train_epochs
+        from sb3_aacher.presets import BASELINES_NORMALIZE
+
+        torch.set_num_threads(1)
+        import_envs()
+        keys = {"norm_obs_keys": list(self.norm_obs_keys)} if self.norm_obs_keys else {}
+        env = GoalVecNormalize(make_vec_env(self.env_id, n_envs=self.n_envs, seed=seed), **BASELINES_NORMALIZE, **keys)
+        eval_env = make_vec_env(self.env_id, n_envs=1, seed=seed + 10_000)
+        try:
+            model = self._model(env, seed)
+            schedule = EpochSchedule(**self.schedule)
+            threshold = self.threshold
+
+            def reached(history: list) -> bool:
+                return threshold is not None and history[-1].success_rate >= threshold
+
+            history = train_epochs(model, eval_env, schedule, stop=reached)
+            success = [r.success_rate for r in history]
+            metrics: dict[str, Any] = {
+                "epochs_run": len(history),
+                "epochs_to_target": first_epoch_reaching(success, threshold) if threshold is not None else None,
+                "success": success,
+                "reward": [r.test_reward for r in history],
+                "env_steps": [r.env_steps for r in history],
+                "episodes": [r.episodes for r in history],
+                "wall_time": [r.wall_time for r in history],
+                "train_q_mean": [r.train_q_mean for r in history],
+                "test_q_mean": [r.test_q_mean for r in history],
+            }
+            if self.final_test_episodes:
+                final = evaluate(model, eval_env, self.final_test_episodes)
+                metrics["final"] = {
+                    "episodes": self.final_test_episodes,
+                    "success": final[0],
+                    "reward": final[1],
+                    "test_q_mean": final[2],
+                }
+            return success[-1], metrics
+        finally:
+            env.close()
+            eval_env.close()
+
+
+def load_records(path: Path) -> list[dict[str, Any]]:
+    """The finished runs of a results JSONL (a torn last line, from a kill mid-write, is ignored)."""
+    if not path.exists():
+        return []
+    records = []
+    for line in path.read_text().splitlines():
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return records
+
+
+def run_all(
+    specs: Sequence[RunSpec],
+    seeds: Sequence[int],
+    results: Path,
+    *,
+    executor: str = "process",
+    workers: int = 2,
+    dask_address: str | None = None,
+    timeout: float | None = None,
+) -> list[dict[str, Any]]:
+    """Run every (spec, seed) pair not yet finished in ``results``; return the records of all finished pairs.
+
+    All missing pairs are submitted to one executor at once, so seeds and settings run in parallel on its workers.
+    Each finished run is appended to ``results`` (JSONL) as soon as it arrives; a failed run is recorded with its
+    error and retried by the next call.
+    """
+    from tqdm import tqdm
+
+    from ga_tune.executors import EvalTask, make_executor
+
+    results.parent.mkdir(parents=True, exist_ok=True)
+    wanted = {spec.key(seed): (spec, seed) for spec in specs for seed in seeds}
+    done = {r["key"]: r for r in load_records(results) if r["status"] == "ok" and r["key"] in wanted}
+    todo = [(key, *pair) for key, pair in wanted.items() if key not in done]
+    tasks = [EvalTask(i, spec, {}, (seed,)) for i, (_, spec, seed) in enumerate(todo)]
+    if tasks:
+        pool = make_executor(executor, workers=workers, timeout=timeout, address=dask_address, preload=PRELOAD)
+        try:
+            with open(results, "a") as f, tqdm(total=len(wanted), initial=len(done), desc="runs", unit="run") as bar:
+                for result in pool.run(tasks):
+                    key, spec, seed = todo[result.eval_id]
+                    record = {
+                        "key": key,
+                        "setting": spec.setting,
+                        "env": spec.env_id,
+                        "seed": seed,
+                        "n_envs": spec.n_envs,
+                        "spec": asdict(spec),
+                        "status": result.status,
+                        "error": result.error,
+                        "wall_time": result.wall_time,
+                        "worker": result.worker,
+                        "metrics": result.metrics[0] if result.metrics else None,
+                    }
+                    f.write(json.dumps(record, default=str) + "\n")
+                    f.flush()
+                    if result.status == "ok":
+                        done[key] = record
+                    else:
+                        tqdm.write(f"{spec.setting} on {spec.env_id}, seed {seed}: {result.status}: {result.error}")
+                    bar.update()
+        finally:
+            pool.close()
+    return [done[key] for key in wanted if key in done]
+
+
+def zero_action_floor(env_id: str, n_episodes: int = 100, seed: int = 10_000) -> dict[str, float]:
+    """Success rate and mean episode reward of the do-nothing policy (all-zero actions) on ``n_episodes`` test
+    episodes of ``env_id`` (a test env seeded as the runs' test env of seed 0)."""
+    from stable_baselines3.common.env_util import make_vec_env
+
+    import_envs()
+    env = make_vec_env(env_id, n_envs=1, seed=seed)
+    action = np.zeros((1, *env.action_space.shape), dtype=env.action_space.dtype)
+    successes, rewards, total = [], [], 0.0
+    env.reset()
+    while len(successes) < n_episodes:
+        _, reward, done, info = env.step(action)
+        total += float(reward[0])
+        if done[0]:
+            successes.append(float(info[0].get("is_success", 0.0)))
+            rewards.append(total)
+            total = 0.0
+    env.close()
+    return {"episodes": n_episodes, "success": float(np.mean(successes)), "reward": float(np.mean(rewards))}
+
+
+def floors(env_ids: Iterable[str], cache: Path, n_episodes: int = 100) -> dict[str, dict[str, float]]:
+    """The zero-action floor of each env, measured once and kept in the JSON file ``cache`` (all envs measured so far)."""
+    known = json.loads(cache.read_text()) if cache.exists() else {}
+    for env_id in env_ids:
+        if known.get(env_id, {}).get("episodes", 0) < n_episodes:
+            known[env_id] = zero_action_floor(env_id, n_episodes)
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    cache.write_text(json.dumps(known, indent=1))
+    return known
+
+
+def curves(records: Iterable[dict[str, Any]], metric: str = "success") -> tuple[np.ndarray, np.ndarray]:
+    """Per-epoch env steps and a (runs x epochs) array of ``metric``; a run that stopped early holds its last value.
+
+    The env-step axis is that of the longest run (every run of one spec has the same schedule).
+    """
+    runs = [r["metrics"] for r in records]
+    longest = max(runs, key=lambda m: len(m[metric]))
+    steps = np.asarray(longest["env_steps"], dtype=float)
+    values = np.array([m[metric] + [m[metric][-1]] * (len(steps) - len(m[metric])) for m in runs], dtype=float)
+    return steps, values
+
+
+def plot_curves(
+    groups: dict[str, list[dict[str, Any]]],
+    path: Path,
+    *,
+    title: str,
+    metric: str = "success",
+    floor: float | None = None,
+    hold_note: bool = False,
+) -> None:
+    """Mean test ``metric`` (``success`` or ``reward``) against env steps (all workers) per setting, with the min-max
+    band over seeds.
+
+    :param groups: setting name -> its finished records on one env
+    :param floor: the do-nothing value of ``metric``, drawn as a dashed line
+    :param hold_note: say in the title that runs stop at the target and hold their last value
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for setting, records in groups.items():
+        if not records:
+            continue
+        steps, values = curves(records, metric)
+        line = ax.plot(steps, values.mean(axis=0), label=f"{setting} ({len(records)} seeds)")[0]
+        ax.fill_between(steps, values.min(axis=0), values.max(axis=0), color=line.get_color(), alpha=0.2)
+    if floor is not None:
+        ax.axhline(floor, color="grey", linestyle="--", linewidth=1, label="zero-action floor")
+    ax.set_xlabel("env steps (all workers)")
+    if metric == "success":
+        ax.set_ylabel("test success rate")
+        ax.set_ylim(-0.02, 1.02)
+    else:
+        ax.set_ylabel(f"test episode {metric}")
+    ax.set_title(title + ("\n(runs stop at the target and hold their last value)" if hold_note else ""), fontsize=10)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
+    """A GitHub markdown table."""
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
+    lines += ["| " + " | ".join(str(cell) for cell in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def mean_range(values: Sequence[float], digits: int = 0) -> str:
+    """``mean [min, max]`` of ``values`` (``-`` when empty)."""
+    if not values:
+        return "-"
+    fmt = f"{{:,.{digits}f}}"
+    if len(values) == 1:
+        return fmt.format(values[0])
+    return f"{fmt.format(float(np.mean(values)))} [{fmt.format(min(values))}, {fmt.format(max(values))}]"
+
+
+def machine_line() -> str:
+    """The machine, from ``benchmarks/_machine.py``, plus the load average at the time of writing."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from _machine import machine_description
+
+    load = ", ".join(f"{x:.2f}" for x in _load_average())
+    return f"{machine_description()}; load average when the page was written {load}"
+
+
+def _load_average() -> tuple[float, ...]:
+    try:
+        with open("/proc/loadavg") as f:
+            return tuple(float(x) for x in f.read().split()[:3])
+    except OSError:
+        return (math.nan,)
+
+
+def add_common_arguments(parser: argparse.ArgumentParser, *, default_envs: str, default_epochs: int, out: str) -> None:
+    """The flags every reproduction script has."""
+    parser.add_argument("--seeds", default="0-9", help="seeds: a range '0-9', a list '0,3,5' or one seed '4' (default 0-9)")
+    parser.add_argument("--epochs", type=int, default=default_epochs, help=f"epochs per run (default {default_epochs})")
+    parser.add_argument("--workers", type=int, default=2, help="concurrent runs of the process/dask executor (default 2)")
+    parser.add_argument("--executor", default="process", choices=("serial", "process", "dask"), help="(default process)")
+    parser.add_argument("--dask-address", default=None, help="Dask scheduler, tcp://host:8786 (default: a local cluster)")
+    parser.add_argument("--envs", default=default_envs, help=f"comma-separated env ids (default {default_envs})")
+    parser.add_argument("--out", default=out, help=f"results folder: JSONL, markdown, PNG (default {out})")
+    parser.add_argument("--report-only", action="store_true", help="run nothing; rewrite the page from the JSONL")
+    parser.add_argument("--timeout", type=float, default=None, help="seconds per run before it is killed (default none)")
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-9"``, ``"0,3,5"`` or one seed ``"4"`` -> a list of distinct non-negative seeds."""
+    try:
+        if "-" in text:
+            low, high = (int(part) for part in text.split("-"))
+            seeds = list(range(low, high + 1))
+        else:
+            seeds = [int(part) for part in text.split(",")]
+    except ValueError:
+        raise UsageError(f"--seeds {text!r}: use a range '0-9', a list '0,3,5' or one seed '4'") from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise UsageError(f"--seeds {text!r}: need at least one seed, all distinct and >= 0")
+    return seeds
+
+
+def parse_envs(text: str) -> list[str]:
+    """Comma-separated env ids, each one of :data:`KNOWN_ENVS`."""
+    envs = [env.strip() for env in text.split(",") if env.strip()]
+    unknown = [env for env in envs if env not in KNOWN_ENVS]
+    if unknown or not envs:
+        raise UsageError(f"--envs: unknown env {', '.join(unknown) or text!r}; choose from {', '.join(KNOWN_ENVS)}")
+    return envs
+
+
+def check_positive(**values: int) -> None:
+    """A :class:`UsageError` for the first value below 1."""
+    for name, value in values.items():
+        if value < 1:
+            raise UsageError(f"--{name.replace('_', '-')} {value}: must be >= 1")
+
+
+def main_guard(main: Any, argv: Sequence[str] | None = None) -> int:
+    """Run ``main(argv)``; a :class:`UsageError` becomes one line on stderr and exit status 2."""
+    try:
+        main(argv)
+    except UsageError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+GENERATED_START = "<!-- generated by the script: start -->"
+GENERATED_END = "<!-- generated by the script: end -->"
+
+
+def write_page(path: Path, title: str, generated: str) -> None:
+    """Write ``generated`` between the markers of the page at ``path``, keeping the hand-written text around them
+    (a new page gets a title and the markers)."""
+    block = f"{GENERATED_START}\n{generated.strip()}\n{GENERATED_END}"
+    text = path.read_text() if path.exists() else f"# {title}\n\n{GENERATED_START}\n{GENERATED_END}\n"
+    if GENERATED_START in text and GENERATED_END in text:
+        head, rest = text.split(GENERATED_START, 1)
+        text = head + block + rest.split(GENERATED_END, 1)[1]
+    else:
+        text = text.rstrip() + "\n\n" + block + "\n"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+
+
+def latest_groups(records: Iterable[dict[str, Any]], *fields: str) -> dict[tuple, list[dict[str, Any]]]:
+    """Finished records grouped by ``fields`` (e.g. setting, env); a group run under several configurations (another
+    ``--epochs``...) keeps only the configuration of its most recent record, so that none is mixed with another."""
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for record in records:
+        if record["status"] == "ok":
+            groups.setdefault(tuple(record[f] for f in fields), []).append(record)
+    latest = {}
+    for group, members in groups.items():
+        config = members[-1]["key"].rsplit("|", 2)[1]
+        by_seed = {r["seed"]: r for r in members if r["key"].rsplit("|", 2)[1] == config}
+        latest[group] = [by_seed[seed] for seed in sorted(by_seed)]
+    return latest

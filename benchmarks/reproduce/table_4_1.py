@@ -1,0 +1,195 @@
+"""Table 4.1 of the dissertation: success rate, reward and average Q at epoch 25 for DDPG+HER, A10C10 and A20C20.
+
+    python benchmarks/reproduce/table_4_1.py --envs FetchReach-v4,AuboReach-v0 --seeds 0-2 --n-envs 1,6
+
+Every setting is :class:`sb3_aacher.AACHER` with the dissertation's setup (``zoo_configs/aacher.yml``: lr 1e-3,
+gamma 0.98, tau 0.05, action_l2 1, clipped returns, noise_eps 0.2, random_eps 0.3, 3 x 256, HER future k=4,
+observations normalised); ``DDPG+HER`` is its A1C1 (one actor, one critic), i.e. baselines' DDPG+HER.
+
+An epoch is 15 cycles x [2 episodes of 50 steps per worker, then 15 gradient steps], then 10 test episodes; after
+``--epochs`` (25) the numbers in the table come from ``--test-episodes`` (100) more deterministic test episodes.
+``--n-envs 1`` is 25 x 15 x 100 = 37,500 env steps; ``--n-envs 6`` (the authors' ``num_cpu``) 225,000, with the same
+number of gradient steps. Results go to ``<out>/table_4_1.jsonl`` (a rerun resumes), the page to ``--page``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import (  # noqa: E402
+    RunSpec,
+    UsageError,
+    add_common_arguments,
+    check_positive,
+    floors,
+    latest_groups,
+    load_records,
+    machine_line,
+    main_guard,
+    markdown_table,
+    mean_range,
+    parse_envs,
+    parse_seeds,
+    plot_curves,
+    run_all,
+    write_page,
+    zoo_gradient_steps,
+    zoo_hyperparams,
+)
+
+#: setting -> (actors, critics)
+SETTINGS = {"DDPG+HER": (1, 1), "A10C10": (10, 10), "A20C20": (20, 20)}
+
+#: Table 4.1 (epoch 25, 20 runs, 6 workers): success / reward / average Q
+PAPER = {
+    "DDPG+HER": {
+        "AuboReach": (1, -69.3, -5.8),
+        "FetchReach-v4": (1, -2.5, -0.04),
+        "FetchPush-v4": (0.13, -89.6, -12.84),
+        "FetchSlide-v4": (0.016, -90.81, -14.16),
+        "FetchPickAndPlace-v4": (0.08, -96.9, -12.9),
+    },
+    "A10C10": {
+        "AuboReach": (1, -63.0, -5.49),
+        "FetchReach-v4": (1, -2.5, -0.02),
+        "FetchPush-v4": (0.652, -45.0, -5.016),
+        "FetchSlide-v4": (0.023, -90.7, -12.74),
+        "FetchPickAndPlace-v4": (0.309, -83.4, -9.19),
+    },
+    "A20C20": {
+        "AuboReach": (1, -64.6, -5.66),
+        "FetchReach-v4": (1, -2.5, -0.01),
+        "FetchPush-v4": (0.647, -51.83, -5.19),
+        "FetchSlide-v4": (0.013, -90.8, -13.06),
+        "FetchPickAndPlace-v4": (0.339, -81.04, -8.808),
+    },
+}
+
+
+def build_spec(setting: str, env_id: str, n_envs: int, args: argparse.Namespace) -> RunSpec:
+    """The :class:`RunSpec` of ``setting`` on ``env_id`` with ``n_envs`` workers."""
+    n_actors, n_critics = SETTINGS[setting]
+    hyperparams = {**zoo_hyperparams("aacher.yml", env_id), "n_actors": n_actors, "n_critics": n_critics}
+    schedule = {
+        "n_epochs": args.epochs,
+        "n_cycles": args.n_cycles,
+        "episodes_per_cycle": 2,
+        "n_batches": zoo_gradient_steps("aacher.yml", env_id),
+        "n_test_episodes": 10,
+    }
+    return RunSpec(
+        setting=setting,
+        algo="aacher",
+        env_id=env_id,
+        schedule=schedule,
+        hyperparams=hyperparams,
+        n_envs=n_envs,
+        final_test_episodes=args.test_episodes,
+    )
+
+
+def render(records: list[dict], env_floors: dict[str, dict], page: Path, command: str) -> None:
+    """Write the table and plots of every finished (setting, env, workers) in ``records`` to ``page``."""
+    groups = latest_groups(records, "setting", "env", "n_envs")
+    envs = sorted({env for _, env, _ in groups}, key=lambda e: (e.startswith("Fetch"), e))
+    budgets = sorted({n for _, _, n in groups})
+    rows = []
+    for n_envs in budgets:
+        for setting in SETTINGS:
+            row = [setting, str(n_envs)]
+            for env_id in envs:
+                members = groups.get((setting, env_id, n_envs), [])
+                if not members:
+                    row.append("not run")
+                    continue
+                finals = [r["metrics"]["final"] for r in members]
+                steps = members[0]["metrics"]["env_steps"][-1]
+                epochs = members[0]["metrics"]["epochs_run"]
+                row.append(
+                    f"{mean_range([f['success'] for f in finals], 2)} / {mean_range([f['reward'] for f in finals], 1)} / "
+                    f"{mean_range([f['test_q_mean'] for f in finals], 2)} ({len(members)} seeds, {epochs} epochs, "
+                    f"{steps:,} steps)"
+                )
+            rows.append(row)
+    paper_rows = []
+    for setting in SETTINGS:
+        cells = []
+        for env_id in envs:
+            values = PAPER[setting].get("AuboReach" if env_id.startswith("AuboReach") else env_id)
+            cells.append(" / ".join(str(v) for v in values) if values else "-")
+        paper_rows.append([setting, "6 (225,000 steps)", *cells])
+
+    sections = [
+        f"- machine: {machine_line()}",
+        f"- command (last run): `{command}`",
+        "- cells: success rate / episode reward / mean test Q over the final test episodes, each as mean [min, max] "
+        "over seeds; steps count all workers.",
+        "- zero-action floor (100 test episodes): "
+        + "; ".join(
+            f"{env_id} success {env_floors[env_id]['success']:.2f}, reward {env_floors[env_id]['reward']:.1f}"
+            for env_id in envs
+            if env_id in env_floors
+        ),
+        "\n### Ours\n",
+        markdown_table(["setting", "workers", *envs], rows),
+        "\n### Paper (Table 4.1, 20 runs)\n",
+        markdown_table(["setting", "workers", *envs], paper_rows),
+    ]
+    for env_id in envs:
+        runs = {f"{s}, {n} worker(s)": groups[(s, env_id, n)] for n in budgets for s in SETTINGS if (s, env_id, n) in groups}
+        for metric in ("success", "reward"):
+            image = page.parent / "img" / f"repro_table_4_1_{env_id}_{metric}.png"
+            plot_curves(
+                runs,
+                image,
+                title=f"{env_id}: test {metric} (10 episodes per epoch)",
+                metric=metric,
+                floor=env_floors.get(env_id, {}).get(metric),
+            )
+            sections.append(f"\n![{env_id} {metric}](img/{image.name})")
+    write_page(page, "Table 4.1 reproduced: AACHER at epoch 25", "\n".join(sections))
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
+    add_common_arguments(parser, default_envs="FetchReach-v4,AuboReach-v0", default_epochs=25, out="benchmarks/reproduce/runs")
+    parser.add_argument("--settings", default=",".join(SETTINGS), help=f"comma-separated, of {', '.join(SETTINGS)}")
+    parser.add_argument("--n-envs", default="1", help="comma-separated worker counts (budgets), e.g. '1,6' (default 1)")
+    parser.add_argument("--n-cycles", type=int, default=15, help="cycles per epoch (default 15)")
+    parser.add_argument("--test-episodes", type=int, default=100, help="final test episodes (default 100)")
+    parser.add_argument("--page", default="docs/results/table_4_1.md", help="results page (default docs/results/table_4_1.md)")
+    args = parser.parse_args(argv)
+    seeds, envs = parse_seeds(args.seeds), parse_envs(args.envs)
+    settings = [s.strip() for s in args.settings.split(",") if s.strip()]
+    if not settings or set(settings) - set(SETTINGS):
+        raise UsageError(f"--settings {args.settings!r}: choose from {', '.join(SETTINGS)}")
+    try:
+        budgets = [int(n) for n in args.n_envs.split(",")]
+    except ValueError:
+        raise UsageError(f"--n-envs {args.n_envs!r}: use worker counts such as '1,6'") from None
+    check_positive(epochs=args.epochs, workers=args.workers, n_cycles=args.n_cycles, test_episodes=args.test_episodes)
+    check_positive(**{f"n_envs {n}": n for n in budgets})
+
+    results = Path(args.out) / "table_4_1.jsonl"
+    env_floors = floors(envs, Path(args.out) / "floors.json")
+    specs = [build_spec(s, env_id, n, args) for n in budgets for env_id in envs for s in settings]
+    if not args.report_only:
+        run_all(
+            specs,
+            seeds,
+            results,
+            executor=args.executor,
+            workers=args.workers,
+            dask_address=args.dask_address,
+            timeout=args.timeout,
+        )
+    command = "python benchmarks/reproduce/table_4_1.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    render(load_records(results), env_floors, Path(args.page), command)
+
+
+if __name__ == "__main__":
+    sys.exit(main_guard(main))
