@@ -14,13 +14,13 @@ from ga_tune.space import IntGene, SearchSpace
 from ga_tune.targets.base import Params, TargetSpec
 from ga_tune.targets.ddpg_her import DEFAULTS, paper_space, sb3_keywords
 from ga_tune.targets.rl import (
-    HER_REPLAY_KWARGS,
     RL_PRELOAD,
     RLSettings,
     add_rl_arguments,
     is_goal_env,
     make_envs,
     merged,
+    off_policy_keywords,
     run_epochs,
     start_worker_torch,
     zoo_common,
@@ -70,8 +70,6 @@ class AACHERFitness:
 
     def __call__(self, params: Params, seed: int) -> tuple[float, dict[str, Any]]:
         start_worker_torch()
-        from stable_baselines3 import HerReplayBuffer
-
         from sb3_aacher import AACHER
 
         env, eval_env = make_envs(self.settings, seed, normalize=True)
@@ -79,16 +77,12 @@ class AACHERFitness:
         model = AACHER(
             "MultiInputPolicy" if her else "MlpPolicy",
             env,
-            buffer_size=self.settings.buffer_size,
-            batch_size=self.settings.batch_size,
-            learning_starts=0,
             action_l2=self.action_l2,
             clip_return=self.clip_return,
-            replay_buffer_class=HerReplayBuffer if her else None,
-            replay_buffer_kwargs=dict(HER_REPLAY_KWARGS) if her else None,
             policy_kwargs={"net_arch": list(self.settings.net_arch), "layer_norm": False},
             seed=seed,
             device=self.settings.device,
+            **off_policy_keywords(self.settings, her),
             **self._ensemble(params),
             **sb3_keywords(merged(params, DEFAULTS)),
         )

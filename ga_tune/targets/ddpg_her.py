@@ -15,13 +15,13 @@ from typing import Any
 from ga_tune.space import FloatGene, SearchSpace
 from ga_tune.targets.base import Params, TargetSpec
 from ga_tune.targets.rl import (
-    HER_REPLAY_KWARGS,
     RL_PRELOAD,
     RLSettings,
     add_rl_arguments,
     is_goal_env,
     make_envs,
     merged,
+    off_policy_keywords,
     run_epochs,
     start_worker_torch,
     zoo_common,
@@ -59,8 +59,6 @@ class DDPGHERFitness:
 
     def __call__(self, params: Params, seed: int) -> tuple[float, dict[str, Any]]:
         start_worker_torch()
-        from stable_baselines3 import HerReplayBuffer
-
         from sb3_aacher.presets import BaselinesDDPG
 
         env, eval_env = make_envs(self.settings, seed, normalize=True)
@@ -68,14 +66,10 @@ class DDPGHERFitness:
         model = BaselinesDDPG(
             "MultiInputPolicy" if her else "MlpPolicy",
             env,
-            buffer_size=self.settings.buffer_size,
-            batch_size=self.settings.batch_size,
-            learning_starts=0,
-            replay_buffer_class=HerReplayBuffer if her else None,
-            replay_buffer_kwargs=dict(HER_REPLAY_KWARGS) if her else None,
             policy_kwargs={"net_arch": list(self.settings.net_arch)},
             seed=seed,
             device=self.settings.device,
+            **off_policy_keywords(self.settings, her),
             **sb3_keywords(merged(params, DEFAULTS)),
         )
         try:

@@ -200,6 +200,16 @@ def run_epochs(model: Any, eval_env: Any, settings: RLSettings) -> tuple[float, 
     return fitness, metrics
 
 
+def off_policy_keywords(settings: RLSettings, her: bool) -> dict[str, Any]:
+    """Constructor keywords every off-policy RL target shares: replay buffer (HER for goal envs), batch, no warm-up."""
+    from stable_baselines3 import HerReplayBuffer
+
+    keywords: dict[str, Any] = {"buffer_size": settings.buffer_size, "batch_size": settings.batch_size, "learning_starts": 0}
+    if her:
+        keywords.update(replay_buffer_class=HerReplayBuffer, replay_buffer_kwargs=dict(HER_REPLAY_KWARGS))
+    return keywords
+
+
 def start_worker_torch() -> None:
     """One torch thread per evaluation: on a small machine, oversubscribed threads collapse throughput."""
     import torch

@@ -15,12 +15,12 @@ from ga_tune.config import read_yaml
 from ga_tune.errors import ConfigError
 from ga_tune.targets.base import Params, TargetSpec
 from ga_tune.targets.rl import (
-    HER_REPLAY_KWARGS,
     RL_PRELOAD,
     RLSettings,
     add_rl_arguments,
     is_goal_env,
     make_envs,
+    off_policy_keywords,
     run_epochs,
     start_worker_torch,
     zoo_common,
@@ -70,16 +70,12 @@ class SB3Fitness:
 
     def __call__(self, params: Params, seed: int) -> tuple[float, dict[str, Any]]:
         start_worker_torch()
-        from stable_baselines3 import HerReplayBuffer
-
         algorithm, off_policy = self._algorithm()
         env, eval_env = make_envs(self.settings, seed, normalize=self.normalize)
         her = is_goal_env(env)
         keywords: dict[str, Any] = {"policy_kwargs": {"net_arch": list(self.settings.net_arch)}}
         if off_policy:
-            keywords.update(buffer_size=self.settings.buffer_size, batch_size=self.settings.batch_size, learning_starts=0)
-            if her:
-                keywords.update(replay_buffer_class=HerReplayBuffer, replay_buffer_kwargs=dict(HER_REPLAY_KWARGS))
+            keywords.update(off_policy_keywords(self.settings, her))
         keywords.update(self.hyperparams)
         keywords.update(params)
         model = algorithm("MultiInputPolicy" if her else "MlpPolicy", env, seed=seed, device=self.settings.device, **keywords)
