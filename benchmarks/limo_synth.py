@@ -2,8 +2,11 @@
 limo_py against KISS-ICP on synthetic KITTI-layout sequences, and GA-tuned against default LIMO parameters on
 sequences not used in tuning. Writes ``docs/results/limo_synth.md`` and plots ``docs/img/limo_*.png``.
 
-    python benchmarks/limo_synth.py                      # the documented run (about 20 minutes on 2 cores)
+    python benchmarks/limo_synth.py                      # the documented run (about 40 minutes on 2 cores)
     python benchmarks/limo_synth.py --frames 60 --skip-ga  # a quick look
+
+The GA part runs ``ga-tune --target limo`` into ``runs/limo_synth_ga``, or resumes it there: a finished run is
+reused, so the GA can run first on its own (or on a cluster) and the page be written afterwards.
 
 Sequences are rendered once into ``--data`` (``data/synth`` by default, git-ignored) and reused.
 """
@@ -18,6 +21,7 @@ import shutil
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,10 +33,12 @@ from limo_py.plots import plot_errors, plot_trajectories
 from limo_py.synth import SensorRig, write_sequence
 
 ROOT = Path(__file__).resolve().parent.parent
-# Evaluation sequences: (name, preset, seed). Tuning uses seed 0 of 01 and 04; 00 and the seed-1 sequences are
-# held out from it.
-EVALUATION = [("00", "00", 0), ("01", "01", 1), ("04", "04", 1)]
-TUNING = [("t01", "01", 0), ("t04", "04", 0)]
+# Evaluation sequences: (name, preset, seed). Tuning uses seeds 0 and 3 of presets 01 and 04 (as GA-LIMO tuned on
+# KITTI 01 and 04); every evaluation sequence is held out from it.
+EVALUATION = [("00", "00", 0), ("01", "01", 1), ("04", "04", 1), ("d00", "00", 7), ("d01", "01", 7), ("d04", "04", 7)]
+TUNING = [("t01", "01", 0), ("t04", "04", 0), ("t01b", "01", 3), ("t04b", "04", 3)]
+#: pipeline (RANSAC) seeds every limo_py figure is averaged over
+PIPELINE_SEEDS = (0, 1, 2)
 
 
 def machine() -> str:
@@ -105,6 +111,16 @@ def limo_on(sequence: KittiSequence, config: LimoConfig) -> tuple[np.ndarray, fl
     return poses, stats.seconds_per_frame
 
 
+def limo_seeds(
+    sequence: KittiSequence, config: LimoConfig, lengths: list[float]
+) -> tuple[dict[str, float], np.ndarray, float]:
+    """limo_py with every pipeline seed: mean errors, the seed-0 poses (for the plots) and the mean s/frame."""
+    runs = [limo_on(sequence, config.replace(seed=seed)) for seed in PIPELINE_SEEDS]
+    errors = [evaluate(sequence.poses, poses, lengths) for poses, _ in runs]
+    mean = {key: float(np.mean([e[key] for e in errors])) for key in errors[0]}
+    return mean, runs[0][0], float(np.mean([seconds for _, seconds in runs]))
+
+
 def pin_to_two_cores() -> str:
     """Restrict this process to two cores (the speed goal's budget); :return: the cores used."""
     if hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) > 2:
@@ -137,21 +153,41 @@ def ba_solver_comparison() -> list[tuple[str, float, float, float]]:
     return rows
 
 
-def run_ga(data: Path, frames: int, population: int, generations: int, out: Path) -> dict[str, float | int]:
+def run_ga(args: argparse.Namespace, data: Path, out: Path) -> list[dict]:
+    """Run the GA into ``out``, or resume it there (a finished run is reused); :return: its finished evaluations."""
     from ga_tune.cli import main as ga_main
 
-    if out.exists():
+    if args.fresh_ga and out.exists():
         shutil.rmtree(out)
-    argv = ["--target", "limo", "--sequences", *[str(data / name) for name, _, _ in TUNING], "--max-frames", str(frames)]
-    argv += ["--lengths", "50", "100", "--mode", "generational", "--population", str(population)]
-    argv += ["--generations", str(generations), "--executor", "process", "--out", str(out), "--no-report", "--seed", "1"]
+    if (out / "checkpoint.json").exists():
+        argv = ["resume", str(out), "--workers", str(args.workers)]
+    else:
+        argv = ["--target", "limo", "--sequences", *[str(data / name) for name, _, _ in TUNING]]
+        argv += ["--max-frames", str(args.tune_frames), "--lengths", "50", "100", "--mode", "steady-state"]
+        argv += ["--population", str(args.population), "--generations", str(args.generations), "--pairs", str(args.pairs)]
+        argv += ["--executor", "process", "--workers", str(args.workers), "--timeout", "600"]
+        argv += ["--out", str(out), "--no-report", "--seed", "1"]
     if ga_main(argv) != 0:
         raise RuntimeError("ga-tune failed")
     records = [json.loads(line) for line in (out / "journal.jsonl").read_text().splitlines()]
     ok = [r for r in records if r["status"] == "ok"]
-    best = max(ok, key=lambda r: r["fitness"])
-    print(f"GA: {len(records)} evaluations, {len(ok)} ok, best fitness {best['fitness']:.4f}")
-    return dict(best["params"])
+    print(f"GA: {len(records)} evaluations, {len(ok)} ok, best fitness {max(r['fitness'] for r in ok):.4f}")
+    return ok
+
+
+def pick_best(ok: list[dict], fitness: Any, top: int) -> tuple[dict[str, float | int], float]:
+    """Re-score the ``top`` fittest chromosomes of the journal over every pipeline seed on the tuning sequences
+    (one noisy evaluation each picked them) and :return: the best of them and its mean fitness."""
+    unique: dict[str, dict] = {}
+    for record in sorted(ok, key=lambda r: -r["fitness"]):
+        unique.setdefault(record["genome"], record)
+    scored = []
+    for record in list(unique.values())[:top]:
+        mean = float(np.mean([fitness(record["params"], seed=s)[0] for s in PIPELINE_SEEDS]))
+        print(f"re-scored {record['params']}: {record['fitness']:.3f} -> {mean:.3f}", flush=True)
+        scored.append((mean, dict(record["params"])))
+    mean, params = max(scored, key=lambda item: item[0])
+    return params, mean
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -161,8 +197,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scale", type=float, default=0.5, help="image scale of the accuracy sequences")
     parser.add_argument("--speed-frames", type=int, default=40, help="frames of the full-resolution speed sequence")
     parser.add_argument("--tune-frames", type=int, default=80, help="frames of each tuning sequence used by the GA")
-    parser.add_argument("--population", type=int, default=6)
-    parser.add_argument("--generations", type=int, default=2)
+    parser.add_argument("--population", type=int, default=16, help="GA population (default 16)")
+    parser.add_argument("--generations", type=int, default=5, help="steady-state GA steps (default 5)")
+    parser.add_argument("--pairs", type=int, default=4, help="parent pairs per GA step, 2 children each (default 4)")
+    parser.add_argument("--workers", type=int, default=1, help="concurrent GA evaluations (default 1)")
+    parser.add_argument("--rescore", type=int, default=3, help="fittest GA chromosomes re-scored over seeds (default 3)")
+    parser.add_argument("--fresh-ga", action="store_true", help="delete runs/limo_synth_ga instead of resuming it")
     parser.add_argument("--skip-ga", action="store_true")
     parser.add_argument("--results", default=str(ROOT / "docs" / "results" / "limo_synth.md"))
     parser.add_argument("--images", default=str(ROOT / "docs" / "img"))
@@ -177,9 +217,10 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         "# limo_py on synthetic KITTI sequences",
         "",
-        f"Machine: {machine()}; load average at start {load_before} (the machine was shared: timings are noisy).",
+        f"Machine: {machine()}; load average at start {load_before}.",
         f"Written by `benchmarks/limo_synth.py` in {{minutes}} min. Accuracy sequences: {args.frames} frames at scale "
-        f"{args.scale} ({rig.image_size[0]}x{rig.image_size[1]}, 2x2 supersampled), lidar 64 x 2048.",
+        f"{args.scale} ({rig.image_size[0]}x{rig.image_size[1]}, 2x2 supersampled), lidar 64 x 2048. Every limo_py error "
+        f"is the mean over the pipeline (RANSAC) seeds {', '.join(map(str, PIPELINE_SEEDS))}; KISS-ICP is deterministic.",
         "",
     ]
 
@@ -193,32 +234,37 @@ def main(argv: list[str] | None = None) -> int:
         sequence = ensure_sequence(data, name, preset, seed, args.frames, rig)
         truth = sequence.poses
         lengths = fitting_lengths(truth)
-        limo_poses, limo_seconds = limo_on(sequence, LimoConfig())
+        limo_errors, limo_poses, limo_seconds = limo_seeds(sequence, LimoConfig(), lengths)
         kiss_poses, kiss_seconds = run_kiss_icp(sequence)
-        results[name] = {"truth": truth, "lengths": lengths, "limo": limo_poses, "kiss": kiss_poses}
-        for label, poses, seconds in (("limo_py", limo_poses, limo_seconds), ("KISS-ICP", kiss_poses, kiss_seconds)):
-            e = evaluate(truth, poses, lengths)
-            results[name][label] = e
+        kiss_errors = evaluate(truth, kiss_poses, lengths)
+        results[name] = {"truth": truth, "lengths": lengths, "limo": limo_poses}
+        results[name].update({"limo_py": limo_errors, "KISS-ICP": kiss_errors})
+        for label, e, seconds in (("limo_py", limo_errors, limo_seconds), ("KISS-ICP", kiss_errors, kiss_seconds)):
             table.append(
                 f"| {name} (preset {preset}, seed {seed}) | {', '.join(f'{x:.0f}' for x in lengths)} | {label} | "
-                f"{e['t_err']:.2f} | {e['r_err']:.3f} | {e['ape']:.3f} | {seconds:.3f} |"
+                f"{e['t_err']:.3f} | {e['r_err']:.3f} | {e['ape']:.3f} | {seconds:.3f} |"
             )
         plot_trajectories(
             images / f"limo_{name}_trajectory.png", truth, {"limo_py": limo_poses, "KISS-ICP": kiss_poses}, title=name
         )
         plot_errors(images / f"limo_{name}_errors.png", truth, {"limo_py": limo_poses, "KISS-ICP": kiss_poses}, title=name)
-        print("\n".join(table[-2:]))
-    ratio = np.mean([results[n]["limo_py"]["t_err"] / results[n]["KISS-ICP"]["t_err"] for n, _, _ in EVALUATION])
+        print("\n".join(table[-2:]), flush=True)
+    ratios = [results[n]["limo_py"]["t_err"] / results[n]["KISS-ICP"]["t_err"] for n, _, _ in EVALUATION]
+    no_worse = sum(ratio <= 1.0 for ratio in ratios)
+    mean_t = {m: np.mean([results[n][m]["t_err"] for n, _, _ in EVALUATION]) for m in ("limo_py", "KISS-ICP")}
     lines += [
         "## Accuracy: limo_py against KISS-ICP",
         "",
         *table,
         "",
-        f"Mean t_err ratio limo_py / KISS-ICP: {ratio:.2f}.",
+        f"Mean t_err over the {len(EVALUATION)} sequences: limo_py {mean_t['limo_py']:.3f} %, KISS-ICP "
+        f"{mean_t['KISS-ICP']:.3f} %. limo_py is no worse on {no_worse} of {len(EVALUATION)} sequences; mean t_err ratio "
+        f"limo_py / KISS-ICP {np.mean(ratios):.2f}.",
         "",
     ]
     lines += [
-        "Plots: " + ", ".join(f"`docs/img/limo_{n}_trajectory.png`, `docs/img/limo_{n}_errors.png`" for n, _, _ in EVALUATION),
+        "Plots (seed 0): "
+        + ", ".join(f"`docs/img/limo_{n}_trajectory.png`, `docs/img/limo_{n}_errors.png`" for n, _, _ in EVALUATION),
         "",
     ]
 
@@ -227,20 +273,19 @@ def main(argv: list[str] | None = None) -> int:
     speed_seq = ensure_sequence(data, "speed04", "04", 2, args.speed_frames, speed_rig)
     _, limo_speed = limo_on(speed_seq, LimoConfig())
     _, kiss_speed = run_kiss_icp(speed_seq)
-    speed = {"limo": limo_speed, "kiss": kiss_speed}
     lines += [
         f"## Speed at KITTI resolution (1241x376), on cores {cores}",
         "",
         "| method | s/frame | goal |",
         "|---|---|---|",
-        f"| limo_py | {speed['limo']:.3f} | <= 0.2 (LIMO in C++) |",
-        f"| KISS-ICP | {speed['kiss']:.3f} | |",
+        f"| limo_py | {limo_speed:.3f} | <= 0.2 (LIMO in C++) |",
+        f"| KISS-ICP | {kiss_speed:.3f} | |",
         "",
-        f"limo_py / KISS-ICP time ratio: {speed['limo'] / speed['kiss']:.1f}. Processing time only (files read outside "
-        f"the timer), {args.speed_frames} frames of preset 04.",
+        f"limo_py / KISS-ICP time ratio: {limo_speed / kiss_speed:.1f}. Processing time only (files read outside "
+        f"the timer), {args.speed_frames} frames of preset 04; load average after it {load_average()}.",
         "",
     ]
-    print(lines[-5:-3])
+    print(lines[-5:-3], flush=True)
 
     # 3. Bundle adjustment solvers.
     lines += ["## Bundle adjustment solver: Schur-complement LM against scipy least_squares", ""]
@@ -250,19 +295,20 @@ def main(argv: list[str] | None = None) -> int:
         lines.append(f"| {label} | {seconds:.3f} | {translation:.4f} | {rotation:.4f} |")
     lines.append("")
 
-    # 4. GA-LIMO: tune on the seed-0 01 and 04 sequences, compare on the held-out ones.
+    # 4. GA-LIMO: tune on the TUNING sequences, compare on the held-out EVALUATION ones.
     if not args.skip_ga:
         for name, preset, seed in TUNING:
             ensure_sequence(data, name, preset, seed, args.tune_frames, rig)
         ga_dir = ROOT / "runs" / "limo_synth_ga"
-        best = run_ga(data, args.tune_frames, args.population, args.generations, ga_dir)
+        evaluations = run_ga(args, data, ga_dir)
         from limo_py.ga_target import LimoFitness
 
         tuning_fitness = LimoFitness(
             sequences=[str(data / n) for n, _, _ in TUNING], lengths=(50.0, 100.0), max_frames=args.tune_frames
         )
-        default_fitness, _ = tuning_fitness(LimoConfig().ga_parameters(), seed=0)
-        best_fitness, _ = tuning_fitness(best, seed=0)
+        default_fitness = np.mean([tuning_fitness(LimoConfig().ga_parameters(), seed=s)[0] for s in PIPELINE_SEEDS])
+        best, best_fitness = pick_best(evaluations, tuning_fitness, args.rescore)
+        default_rank = 1 + sum(r["fitness"] > default_fitness for r in evaluations)
         tuned = LimoConfig().replace(**{k: (int(v) if k.startswith("max_") else float(v)) for k, v in best.items()})
         ga_table = [
             "| held-out sequence | default t_err (%) | GA t_err (%) | change | default APE (m) | GA APE (m) |",
@@ -272,13 +318,12 @@ def main(argv: list[str] | None = None) -> int:
         for name, _, _ in EVALUATION:
             r = results[name]
             sequence = KittiSequence(data / "sequences" / name)
-            tuned_poses, _ = limo_on(sequence, tuned)
-            e = evaluate(r["truth"], tuned_poses, r["lengths"])
+            e, tuned_poses, _ = limo_seeds(sequence, tuned, r["lengths"])
             change = (e["t_err"] - r["limo_py"]["t_err"]) / r["limo_py"]["t_err"] * 100.0
             changes.append(change)
             default = r["limo_py"]
             ga_table.append(
-                f"| {name} | {default['t_err']:.2f} | {e['t_err']:.2f} | {change:+.0f} % "
+                f"| {name} | {default['t_err']:.3f} | {e['t_err']:.3f} | {change:+.0f} % "
                 f"| {default['ape']:.3f} | {e['ape']:.3f} |"
             )
             plot_errors(
@@ -287,14 +332,20 @@ def main(argv: list[str] | None = None) -> int:
                 {"LIMO defaults": r["limo"], "GA-LIMO": tuned_poses},
                 title=name,
             )
+            print(ga_table[-1], flush=True)
         defaults = LimoConfig().ga_parameters()
         lines += [
             "## GA-LIMO: tuned against default parameters on held-out sequences",
             "",
-            f"Tuned with `ga-tune --target limo` on {', '.join(n for n, _, _ in TUNING)} (presets 01 and 04, seed 0, "
-            f"{args.tune_frames} frames each, fitness 1 / mean devkit t_err over 50 and 100 m segments), generational GA, "
-            f"population {args.population}, {args.generations} generations; evaluated on sequences not used in tuning.",
-            f"Fitness on the tuning sequences (seed 0): defaults {default_fitness:.3f}, GA best {best_fitness:.3f}.",
+            f"Tuned with `ga-tune --target limo` on {', '.join(n for n, _, _ in TUNING)} (presets 01 and 04, seeds 0 and 3, "
+            f"{args.tune_frames} frames each, fitness 1 / mean devkit t_err over 50 and 100 m segments), steady-state GA, "
+            f"population {args.population}, {args.generations} steps of {args.pairs} pairs: {len(evaluations)} evaluations "
+            f"(run folder `runs/limo_synth_ga`). The {args.rescore} fittest were re-scored over every pipeline seed on the "
+            "tuning sequences and the best of them kept. Evaluated on the sequences of the accuracy table, none used in "
+            "tuning.",
+            f"Fitness on the tuning sequences (mean over pipeline seeds): defaults {default_fitness:.3f}, GA best "
+            f"{best_fitness:.3f}. The defaults' fitness would rank {default_rank} of {len(evaluations) + 1} in the GA's "
+            "journal (one pipeline seed per entry).",
             "",
             "| parameter | default | GA |",
             "|---|---|---|",
@@ -302,7 +353,8 @@ def main(argv: list[str] | None = None) -> int:
             "",
             *ga_table,
             "",
-            f"Mean change of t_err: {np.mean(changes):+.1f} % (goal: at least -10 %).",
+            f"Mean change of t_err: {np.mean(changes):+.1f} % (goal: at least -10 %); lower on "
+            f"{sum(c < 0 for c in changes)} of {len(changes)} sequences.",
             "",
         ]
     minutes = (time.time() - started) / 60.0

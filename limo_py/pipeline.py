@@ -17,6 +17,7 @@ from limo_py.keyframes import Keyframe, KeyframeSelector
 from limo_py.kitti import Calibration, KittiSequence
 from limo_py.landmarks import select_landmarks
 from limo_py.motion import estimate_motion
+from limo_py.se3 import pose_matrix, pose_vector
 
 #: Fewest landmarks worth a bundle adjustment.
 MIN_BA_LANDMARKS = 10
@@ -55,7 +56,8 @@ class OdometryStats:
 class LimoOdometry:
     """
     Online lidar-monocular odometry. Feed frames in order with :meth:`process`; :meth:`poses` gives the
-    trajectory with every frame expressed relative to its (bundle-adjusted) keyframe.
+    trajectory with every frame expressed relative to its (bundle-adjusted) keyframe, and the frames between two
+    keyframes moved by their share of the correction the bundle adjustment gave the later keyframe.
 
     :param calibration: camera 0 intrinsics and the lidar-to-camera transform
     :param image_size: (width, height) of the images
@@ -75,6 +77,7 @@ class LimoOdometry:
         self._window: list[Keyframe] = []
         self._keyframe_pose: dict[int, np.ndarray] = {}  # frame -> camera-to-world pose of the keyframe
         self._relative: list[tuple[int, np.ndarray]] = []  # per frame: (reference keyframe, pose relative to it)
+        self._keyframe_prior: dict[int, np.ndarray] = {}  # keyframe -> frame-to-frame pose relative to the previous one
         self._landmark_positions: dict[int, np.ndarray] = {}
         self._previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # ids, depths, camera-to-world pose
         self._last_motion = np.eye(4)
@@ -144,6 +147,8 @@ class LimoOdometry:
         reference = self._relative[-1][0] if self._relative else frame
         since_keyframe = np.linalg.inv(self._keyframe_pose[reference]) @ pose if self._keyframe_pose else np.eye(4)
         if self._selector.is_keyframe(time_s, since_keyframe):
+            if self._keyframe_pose:
+                self._keyframe_prior[frame] = since_keyframe
             pose = self._add_keyframe(
                 Keyframe(frame=frame, ids=features.ids, points=features.points, depths=depths, labels=features.labels), pose
             )
@@ -196,7 +201,20 @@ class LimoOdometry:
 
     def poses(self) -> np.ndarray:
         """:return: (N, 4, 4) camera-to-world poses of all frames processed so far"""
-        return np.array([self._keyframe_pose[reference] @ relative for reference, relative in self._relative])
+        keyframes = sorted(self._keyframe_pose)
+        following = dict(zip(keyframes[:-1], keyframes[1:]))
+        poses = []
+        for frame, (reference, relative) in enumerate(self._relative):
+            pose = self._keyframe_pose[reference] @ relative
+            later = following.get(reference)
+            if later is not None and frame != reference:
+                # The adjustment moved the later keyframe away from its frame-to-frame prediction; without a share
+                # of that correction the frames before it would jump at the keyframe.
+                predicted = self._keyframe_pose[reference] @ self._keyframe_prior[later]
+                correction = pose_vector(np.linalg.inv(predicted) @ self._keyframe_pose[later])
+                pose = pose @ pose_matrix((frame - reference) / (later - reference) * correction)
+            poses.append(pose)
+        return np.array(poses)
 
 
 def run_sequence(

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("gymnasium_robotics")
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "reproduce"))
+REPRODUCE = Path(__file__).resolve().parents[1] / "benchmarks" / "reproduce"
+sys.path.insert(0, str(REPRODUCE))
 
 import table_3_2  # noqa: E402
 from common import main_guard  # noqa: E402
@@ -40,3 +41,46 @@ def test_table_3_2_tiny_run_counts_steps_and_resumes(tmp_path: Path) -> None:
     assert main_guard(table_3_2.main, argv) == 0  # resume: the finished (setting, seed) is not run again
     assert len((tmp_path / "table_3_2.jsonl").read_text().splitlines()) == 1
     assert main_guard(table_3_2.main, [*argv[:4], "--seeds", "a-b"]) == 2
+
+
+def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
+    import argparse
+
+    import beyond_fetchpush as beyond
+    from common import RunSpec
+
+    args = argparse.Namespace(epoch_steps=2000, max_steps=100_000, test_episodes=50, final_episodes=100)
+    spec = beyond.build_spec("AACHER A10C10 UTD0.15", args)
+    assert (spec.algo, spec.schedule["n_batches"], spec.schedule["n_cycles"], spec.schedule["n_epochs"]) == (
+        "aacher",
+        15,
+        20,
+        50,
+    )
+    assert (spec.hyperparams["n_actors"], spec.hyperparams["n_critics"], spec.threshold) == (10, 10, 0.85)
+    tqc = beyond.build_spec("TQC+HER (rl-zoo)", args)
+    assert (tqc.algo, tqc.normalize, tqc.schedule["n_batches"]) == ("tqc", False, 100)
+    assert tqc.hyperparams["policy_kwargs"] == {"net_arch": [512, 512, 512], "n_critics": 2}
+    assert "n_critics" not in beyond.RL_ZOO_FETCH["policy_kwargs"]  # the DDPG reference shares the dict: not mutated
+    # Fields added later (normalize) leave the keys of the committed results as they were, unless they are set.
+    committed = json.loads((REPRODUCE / "runs" / "table_3_2.jsonl").read_text().splitlines()[-1])
+    spec_fields = {k: tuple(v) if isinstance(v, list) and k == "norm_obs_keys" else v for k, v in committed["spec"].items()}
+    assert RunSpec(**spec_fields).key(committed["seed"]) == committed["key"]
+    assert RunSpec(**{**spec_fields, "normalize": False}).key(committed["seed"]) != committed["key"]
+    assert beyond.steps_to_threshold({"metrics": {"epochs_to_target": 2, "env_steps": [2000, 4000, 6000]}}) == 4000
+    assert beyond.steps_to_threshold({"metrics": {"epochs_to_target": None, "env_steps": [2000]}}) is None
+
+    argv = [
+        "--settings", "AACHER A2C5 UTD1", "--seeds", "0", "--max-steps", "200", "--epoch-steps", "100",
+        "--test-episodes", "2", "--final-episodes", "3", "--executor", "serial", "--out", str(tmp_path),
+        "--page", str(tmp_path / "page.md"),
+    ]  # fmt: skip
+    assert main_guard(beyond.main, argv) == 0
+    record = json.loads((tmp_path / "beyond_fetchpush.jsonl").read_text())
+    assert record["status"] == "ok", record["error"]
+    assert record["metrics"]["env_steps"][: record["metrics"]["epochs_run"]] == [100, 200][: record["metrics"]["epochs_run"]]
+    assert record["metrics"]["final"]["episodes"] == 3
+    page = (tmp_path / "page.md").read_text()
+    assert "| AACHER A2C5 UTD1 | 1 |" in page and "Do-nothing floor on FetchPush-v4" in page
+    assert main_guard(beyond.main, [*argv[:-2], "--page", str(tmp_path / "p.md"), "--epoch-steps", "150"]) == 2
+    assert main_guard(beyond.main, ["--settings", "SAC", "--out", str(tmp_path)]) == 2

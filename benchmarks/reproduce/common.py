@@ -43,7 +43,7 @@ KNOWN_ENVS = (
 )
 
 #: algorithm names a :class:`RunSpec` accepts
-ALGORITHMS = ("baselines_ddpg", "aacher", "ddpg", "ppo", "a2c")
+ALGORITHMS = ("baselines_ddpg", "aacher", "ddpg", "tqc", "ppo", "a2c")
 
 #: what the executor's forkserver imports once
 PRELOAD = (
@@ -109,7 +109,7 @@ class RunSpec:
 
     :param setting: the name in the tables, e.g. ``"DDPG+HER"`` or ``"A10C10"``
     :param algo: one of :data:`ALGORITHMS`: ``baselines_ddpg`` (:class:`sb3_aacher.presets.BaselinesDDPG`),
-        ``aacher`` (:class:`sb3_aacher.AACHER`), or SB3's ``ddpg``, ``ppo``, ``a2c``
+        ``aacher`` (:class:`sb3_aacher.AACHER`), SB3's ``ddpg``, ``ppo``, ``a2c``, or sb3-contrib's ``tqc``
     :param env_id: gymnasium id
     :param schedule: keywords of :class:`sb3_aacher.epochs.EpochSchedule`
     :param hyperparams: model keywords (``replay_buffer_class`` is set from ``her``)
@@ -121,6 +121,8 @@ class RunSpec:
     :param norm_obs_keys: the observation keys ``VecNormalize`` normalises (``None``: all). With a fixed goal the
         running variance of ``desired_goal`` collapses to ~0, and every HER-relabelled goal is then normalised to the
         +-5 clip; ``("observation",)`` leaves the goals raw
+    :param normalize: wrap the training env in :class:`~sb3_aacher.common.normalize.GoalVecNormalize` (rl-zoo3's
+        Fetch configurations for TQC do not normalise)
     """
 
     setting: str
@@ -134,6 +136,7 @@ class RunSpec:
     final_test_episodes: int = 0
     action_noise: float | None = None
     norm_obs_keys: tuple[str, ...] | None = None
+    normalize: bool = True
 
     def __post_init__(self) -> None:
         if self.algo not in ALGORITHMS:
@@ -142,7 +145,8 @@ class RunSpec:
     @property
     def config_hash(self) -> str:
         """A short hash of everything but the setting's name: a changed schedule is a different run."""
-        config = {k: v for k, v in asdict(self).items() if k != "setting"}
+        # Fields added later are hashed only away from their defaults, so that older results keep their keys.
+        config = {k: v for k, v in asdict(self).items() if k != "setting" and (k, v) != ("normalize", True)}
         return hashlib.sha1(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()[:10]
 
     def key(self, seed: int) -> str:
@@ -157,8 +161,12 @@ class RunSpec:
         from sb3_aacher.presets import BaselinesDDPG
 
         classes = {"baselines_ddpg": BaselinesDDPG, "aacher": AACHER, "ddpg": DDPG, "ppo": PPO, "a2c": A2C}
+        if self.algo == "tqc":
+            from sb3_contrib import TQC  # the zoo extra
+
+            classes["tqc"] = TQC
         kwargs = copy.deepcopy(self.hyperparams)  # SB3 edits the nested dicts it is given
-        if self.algo in ("baselines_ddpg", "aacher", "ddpg"):
+        if self.algo in ("baselines_ddpg", "aacher", "ddpg", "tqc"):
             kwargs["replay_buffer_class"] = HerReplayBuffer if self.her else None
             if not self.her:
                 kwargs.pop("replay_buffer_kwargs", None)
@@ -179,7 +187,9 @@ class RunSpec:
         torch.set_num_threads(1)
         import_envs()
         keys = {"norm_obs_keys": list(self.norm_obs_keys)} if self.norm_obs_keys else {}
-        env = GoalVecNormalize(make_vec_env(self.env_id, n_envs=self.n_envs, seed=seed), **BASELINES_NORMALIZE, **keys)
+        env = make_vec_env(self.env_id, n_envs=self.n_envs, seed=seed)
+        if self.normalize:
+            env = GoalVecNormalize(env, **BASELINES_NORMALIZE, **keys)
         eval_env = make_vec_env(self.env_id, n_envs=1, seed=seed + 10_000)
         try:
             model = self._model(env, seed)

@@ -183,3 +183,26 @@ def test_scipy_solver_lowers_the_cost_on_the_same_problem():
     assert result.cost_after < 0.5 * result.cost_before
     with pytest.raises(ValueError, match="ba_solver='ceres' must be"):
         LimoConfig(ba_solver="ceres")
+
+
+def test_frames_between_keyframes_share_the_adjustment_of_the_later_keyframe():
+    from limo_py.kitti import Calibration
+    from limo_py.pipeline import LimoOdometry
+
+    def moved(x: float, yaw_deg: float = 0.0) -> np.ndarray:
+        return pose_matrix(np.array([0.0, np.radians(yaw_deg), 0.0, x, 0.0, 0.0]))
+
+    calibration = Calibration(projections={"P0": np.c_[K, np.zeros(3)]}, velo_to_cam=np.eye(4))
+    odometry = LimoOdometry(calibration, (400, 300))
+    # Keyframes 0 and 3; frame-to-frame tracking put 3 at x = 3, the adjustment at x = 3.3 turned by 1 degree.
+    odometry._keyframe_pose = {0: np.eye(4), 3: moved(3.3, 1.0)}
+    odometry._keyframe_prior = {3: moved(3.0)}
+    odometry._relative = [(0, np.eye(4)), (0, moved(1.0)), (0, moved(2.0)), (3, np.eye(4)), (3, moved(1.0))]
+    poses = odometry.poses()
+    np.testing.assert_allclose(poses[0], np.eye(4), atol=1e-12)
+    np.testing.assert_allclose(poses[3], moved(3.3, 1.0), atol=1e-12)
+    # A third and two thirds of the correction (pure x shift plus yaw: shares of a rotation vector and translation)
+    np.testing.assert_allclose(poses[1], moved(1.0) @ pose_matrix(np.array([0, np.radians(1 / 3), 0, 0.1, 0, 0])), atol=1e-9)
+    np.testing.assert_allclose(poses[2], moved(2.0) @ pose_matrix(np.array([0, np.radians(2 / 3), 0, 0.2, 0, 0])), atol=1e-9)
+    # After the last keyframe there is no later correction: the frame follows its keyframe rigidly.
+    np.testing.assert_allclose(poses[4], moved(3.3, 1.0) @ moved(1.0), atol=1e-12)

@@ -1,0 +1,186 @@
+"""Beyond the paper: total env steps to a test success rate of 0.85 on FetchPush-v4 (median of seeds).
+
+    python benchmarks/reproduce/beyond_fetchpush.py --settings "AACHER A2C5 UTD1" --seeds 0-2
+
+Every setting runs with one env and is tested every ``--epoch-steps`` env steps on ``--test-episodes`` deterministic
+episodes; a run stops at its first test with success >= 0.85 (that test's env-step count is its number) or after
+``--max-steps``. Env steps count every env. Settings (``--settings``):
+
+- ``AACHER ...``: :class:`sb3_aacher.AACHER` candidates (``CANDIDATES``): the paper's setup (``zoo_configs/aacher.yml``)
+  with the ensemble size, update-to-data ratio (gradient steps per env step), layer norm and bounded targets changed
+- ``DDPG+HER (rl-zoo)``: SB3 DDPG + HER with rl-zoo3's FetchPush hyperparameters (``tqc.yml``: rl-zoo3 has no DDPG
+  entry for Fetch) and its usual Gaussian noise 0.1
+- ``TQC+HER (rl-zoo)``: sb3-contrib TQC + HER with rl-zoo3's FetchPush hyperparameters, unnormalised as there
+
+rl-zoo3 updates after every env step (``train_freq 1``); here every setting collects 2 episodes (100 steps) and then
+takes ``UTD x 100`` gradient steps, the same number. Results go to ``<out>/beyond_fetchpush.jsonl`` (a rerun resumes),
+the page to ``--page``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import (  # noqa: E402
+    RunSpec,
+    UsageError,
+    add_common_arguments,
+    check_positive,
+    floors,
+    latest_groups,
+    load_records,
+    machine_line,
+    main_guard,
+    markdown_table,
+    parse_seeds,
+    plot_curves,
+    run_all,
+    write_page,
+    zoo_hyperparams,
+)
+
+ENV_ID = "FetchPush-v4"
+THRESHOLD = 0.85
+STEPS_PER_CYCLE = 100  # 2 episodes of 50 steps, one env
+
+#: rl-zoo3 2.x ``hyperparams/tqc.yml``, FetchPush-v1 (the her-defaults anchor), without the schedule keys
+RL_ZOO_FETCH = {
+    "buffer_size": 1_000_000,
+    "batch_size": 2048,
+    "gamma": 0.95,
+    "learning_rate": 1e-3,
+    "tau": 0.05,
+    "replay_buffer_kwargs": {"goal_selection_strategy": "future", "n_sampled_goal": 4},
+    "policy_kwargs": {"net_arch": [512, 512, 512]},
+}
+
+#: AACHER candidates: (changes to zoo_configs/aacher.yml's FetchPush entry, update-to-data ratio)
+CANDIDATES: dict[str, tuple[dict, float]] = {
+    "AACHER A2C5 UTD1": ({"n_actors": 2, "n_critics": 5}, 1.0),
+    "AACHER A1C5 UTD1 LN": ({"n_actors": 1, "n_critics": 5, "policy_kwargs": {"layer_norm": True}}, 1.0),
+    "AACHER A10C10 UTD0.15": ({}, 0.15),  # the paper's schedule: 15 gradient steps per 100 env steps
+}
+REFERENCES = ("DDPG+HER (rl-zoo)", "TQC+HER (rl-zoo)")
+SETTINGS = (*CANDIDATES, *REFERENCES)
+
+
+def build_spec(setting: str, args: argparse.Namespace) -> RunSpec:
+    """The :class:`RunSpec` of ``setting``: tested every ``--epoch-steps``, stopped at 0.85 or ``--max-steps``."""
+    cycles = args.epoch_steps // STEPS_PER_CYCLE
+    schedule = {
+        "n_epochs": args.max_steps // args.epoch_steps,
+        "n_cycles": cycles,
+        "episodes_per_cycle": 2,
+        "n_test_episodes": args.test_episodes,
+    }
+    common = {"setting": setting, "env_id": ENV_ID, "threshold": THRESHOLD, "final_test_episodes": args.final_episodes}
+    if setting in CANDIDATES:
+        changes, utd = CANDIDATES[setting]
+        hyperparams = {**zoo_hyperparams("aacher.yml", ENV_ID), **changes}
+        schedule["n_batches"] = round(utd * STEPS_PER_CYCLE)
+        return RunSpec(algo="aacher", schedule=schedule, hyperparams=hyperparams, **common)
+    schedule["n_batches"] = STEPS_PER_CYCLE
+    if setting == "DDPG+HER (rl-zoo)":
+        return RunSpec(algo="ddpg", schedule=schedule, hyperparams=RL_ZOO_FETCH, action_noise=0.1, normalize=False, **common)
+    tqc = {**RL_ZOO_FETCH, "policy_kwargs": {**RL_ZOO_FETCH["policy_kwargs"], "n_critics": 2}}
+    return RunSpec(algo="tqc", schedule=schedule, hyperparams=tqc, normalize=False, **common)
+
+
+def steps_to_threshold(record: dict) -> int | None:
+    """Env steps (all envs) at the first test with success >= 0.85; ``None`` if the run never got there."""
+    metrics = record["metrics"]
+    epoch = metrics["epochs_to_target"]
+    return None if epoch is None else int(metrics["env_steps"][epoch - 1])
+
+
+def render(records: list[dict], floor: dict, page: Path, command: str, max_steps: int, final_episodes: int) -> None:
+    """Write the table (median, per-seed steps) and the learning-curve plot of every finished setting."""
+    groups = latest_groups(records, "setting")
+    rows = []
+    for (setting,), runs in sorted(groups.items(), key=lambda item: SETTINGS.index(item[0][0])):
+        steps = [steps_to_threshold(r) for r in runs]
+        # A run that never reached 0.85 counts as more than its budget: the median is then a lower bound.
+        median = float(np.median([s if s is not None else np.inf for s in steps]))
+        median_text = f"{median:,.0f}" if np.isfinite(median) else f"> {max_steps:,}"
+        finals = [r["metrics"].get("final", {}).get("success") for r in runs]
+        final_text = ", ".join(f"{f:.2f}" for f in finals if f is not None) or "-"
+        per_seed = ", ".join(f"{s:,}" if s is not None else "not reached" for s in steps)
+        hours = np.mean([r["wall_time"] for r in runs]) / 3600.0
+        rows.append([setting, len(runs), median_text, per_seed, final_text, f"{hours:.2f}"])
+    table = markdown_table(
+        ["setting", "seeds", "median env steps to 0.85", "per seed", f"final success ({final_episodes} ep.)", "hours per run"],
+        rows,
+    )
+    image = page.parent / "img" / "beyond_fetchpush.png"
+    plot_curves(
+        {setting: runs for (setting,), runs in groups.items()},
+        image,
+        title=f"{ENV_ID}: test success against env steps",
+        floor=floor.get("success"),
+        hold_note=True,
+    )
+    generated = "\n".join(
+        [
+            f"Machine: {machine_line()}.",
+            "",
+            f"Command: `{command}`",
+            "",
+            f"Do-nothing floor on {ENV_ID}: success {floor.get('success', float('nan')):.2f} over 100 test episodes.",
+            "",
+            table,
+            "",
+            f"![learning curves](img/{image.name})",
+        ]
+    )
+    write_page(page, "Beyond the paper: FetchPush-v4 in at most 100k env steps", generated)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
+    add_common_arguments(parser, default_envs=ENV_ID, default_epochs=1, out="benchmarks/reproduce/runs")
+    parser.add_argument("--settings", default=SETTINGS[0], help=f"comma-separated, of {', '.join(SETTINGS)}")
+    parser.add_argument("--max-steps", type=int, default=100_000, help="env steps per run at most (default 100000)")
+    parser.add_argument("--epoch-steps", type=int, default=2_000, help="env steps between tests (default 2000)")
+    parser.add_argument("--test-episodes", type=int, default=50, help="test episodes per test (default 50)")
+    parser.add_argument("--final-episodes", type=int, default=100, help="test episodes after the run (default 100)")
+    parser.add_argument("--page", default="docs/results/beyond_fetchpush.md", help="results page")
+    args = parser.parse_args(argv)
+    seeds = parse_seeds(args.seeds)
+    settings = [s.strip() for s in args.settings.split(",") if s.strip()]
+    if not settings or set(settings) - set(SETTINGS):
+        raise UsageError(f"--settings {args.settings!r}: choose from {', '.join(SETTINGS)}")
+    if args.envs != ENV_ID:
+        raise UsageError(f"--envs {args.envs!r}: this script runs {ENV_ID} only")
+    check_positive(max_steps=args.max_steps, epoch_steps=args.epoch_steps, test_episodes=args.test_episodes)
+    check_positive(final_episodes=args.final_episodes, workers=args.workers)
+    if args.epoch_steps % STEPS_PER_CYCLE or args.max_steps % args.epoch_steps:
+        raise UsageError(
+            f"--epoch-steps {args.epoch_steps} must be a multiple of {STEPS_PER_CYCLE}, and --max-steps {args.max_steps} "
+            "a multiple of --epoch-steps"
+        )
+
+    results = Path(args.out) / "beyond_fetchpush.jsonl"
+    floor = floors([ENV_ID], Path(args.out) / "floors.json")[ENV_ID]
+    if not args.report_only:
+        specs = [build_spec(s, args) for s in settings]
+        run_all(
+            specs,
+            seeds,
+            results,
+            executor=args.executor,
+            workers=args.workers,
+            dask_address=args.dask_address,
+            timeout=args.timeout,
+        )
+    command = "python benchmarks/reproduce/beyond_fetchpush.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    render(load_records(results), floor, Path(args.page), command, args.max_steps, args.final_episodes)
+
+
+if __name__ == "__main__":
+    sys.exit(main_guard(main))
