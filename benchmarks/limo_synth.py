@@ -314,13 +314,14 @@ def main(argv: list[str] | None = None) -> int:
             "| held-out sequence | default t_err (%) | GA t_err (%) | change | default APE (m) | GA APE (m) |",
             "|---|---|---|---|---|---|",
         ]
-        changes = []
+        changes, tuned_t_err = [], []
         for name, _, _ in EVALUATION:
             r = results[name]
             sequence = KittiSequence(data / "sequences" / name)
             e, tuned_poses, _ = limo_seeds(sequence, tuned, r["lengths"])
             change = (e["t_err"] - r["limo_py"]["t_err"]) / r["limo_py"]["t_err"] * 100.0
             changes.append(change)
+            tuned_t_err.append(e["t_err"])
             default = r["limo_py"]
             ga_table.append(
                 f"| {name} | {default['t_err']:.3f} | {e['t_err']:.3f} | {change:+.0f} % "
@@ -353,8 +354,10 @@ def main(argv: list[str] | None = None) -> int:
             "",
             *ga_table,
             "",
-            f"Mean change of t_err: {np.mean(changes):+.1f} % (goal: at least -10 %); lower on "
-            f"{sum(c < 0 for c in changes)} of {len(changes)} sequences.",
+            f"Mean change of t_err per sequence: {np.mean(changes):+.1f} % (goal: at least -10 %); lower on "
+            f"{sum(c < 0 for c in changes)} of {len(changes)} sequences. Mean t_err over the held-out sequences (the "
+            f"GA's own objective, 1 / fitness): defaults {mean_t['limo_py']:.3f} %, GA {np.mean(tuned_t_err):.3f} % "
+            f"({(np.mean(tuned_t_err) / mean_t['limo_py'] - 1) * 100:+.1f} %).",
             "",
         ]
     minutes = (time.time() - started) / 60.0
