@@ -11,7 +11,9 @@ given. A bad flag, key or value prints one message and exits with code 2.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -194,8 +196,24 @@ def _report(argv: list[str]) -> int:
     return 0
 
 
+def _interrupt_on_sigterm() -> Any:
+    """Treat SIGTERM (a job scheduler's stop, ``kill``) like Ctrl-C, so that the running evaluations are killed and
+    the checkpoint stays resumable; without it the tuner dies at once and leaves its evaluations running.
+
+    :return: the handler it replaced (``None`` off the main thread, where no handler can be set)
+    """
+
+    def handler(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, handler)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    previous = _interrupt_on_sigterm()
     try:
         if argv[:1] == ["resume"]:
             return _resume(argv[1:])
@@ -208,6 +226,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("ga-tune: interrupted; continue with `ga-tune resume DIR`", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

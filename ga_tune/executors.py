@@ -105,12 +105,32 @@ def evaluate(task: EvalTask) -> EvalResult:
     return result
 
 
-def _child_main(task: EvalTask, connection: Any) -> None:
-    if sys.platform == "linux":  # die with the forkserver (which dies with the tuner), even after a kill -9
-        import ctypes
-        import signal
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` exists and has not exited (a zombie waiting to be reaped counts as exited)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return True  # no /proc: os.kill is all we have
 
-        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+def _exit_with(pid: int, period: float = 0.5) -> None:
+    """Exit this process soon after process ``pid`` has gone."""
+    while _alive(pid):
+        time.sleep(period)
+    os._exit(1)
+
+
+def _child_main(task: EvalTask, connection: Any, launcher: int) -> None:
+    # The forkserver, this process's parent, outlives a killed tuner for a while (kill -9, SIGTERM), so the child
+    # watches the process that launched it and exits with it.
+    threading.Thread(target=_exit_with, args=(launcher,), daemon=True, name="ga-exit-with-launcher").start()
     limit_threads()
     connection.send(evaluate(task))
     connection.close()
@@ -138,7 +158,7 @@ def run_isolated(
     """
     start = time.perf_counter()
     receiver, sender = context.Pipe(duplex=False)
-    process = context.Process(target=_child_main, args=(task, sender), name=f"ga-eval-{task.eval_id}")
+    process = context.Process(target=_child_main, args=(task, sender, os.getpid()), name=f"ga-eval-{task.eval_id}")
     process.start()
     sender.close()
     if live is not None:

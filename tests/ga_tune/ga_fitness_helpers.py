@@ -61,3 +61,12 @@ def _make_plugin():
 
 
 PLUGIN = _make_plugin()
+
+
+def sleep_and_note_pid(params, seed):
+    """Write this evaluation's process id into $GA_PID_DIR, then take a minute (a stand-in for a long training run)."""
+    directory = os.environ["GA_PID_DIR"]
+    with open(os.path.join(directory, f"{os.getpid()}.pid"), "w"):
+        pass
+    time.sleep(60)
+    return 0.0, {}

@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 import yaml
 from ga_fitness_helpers import HERE
 
@@ -116,3 +117,50 @@ def test_repeated_chromosomes_are_served_from_the_journal_unless_reevaluate(tmp_
 
     start(tmp_path / "noisy", TuneConfig(**common, reevaluate=True), progress=False)
     assert all(json.loads(line)["cached_from"] is None for line in lines(tmp_path / "noisy" / "journal.jsonl"))
+
+
+def _alive(pid):
+    """A process that exists and is not a zombie."""
+    try:
+        with open(f"/proc/{pid}/status") as status:
+            return not any(line.startswith("State:") and "Z" in line.split()[1] for line in status)
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads process states from /proc")
+@pytest.mark.parametrize("stop", [signal.SIGTERM, signal.SIGKILL])
+def test_a_stopped_tuner_leaves_no_evaluation_running(tmp_path, stop):
+    """A job scheduler's SIGTERM, or a kill -9, must not leave evaluations running on the machine."""
+    space_file = tmp_path / "space.yaml"
+    space_file.write_text(yaml.safe_dump(bit_space(4).to_dict(), sort_keys=False))
+    out, pids = tmp_path / "run", tmp_path / "pids"
+    pids.mkdir()
+    command = [
+        sys.executable,
+        "-m",
+        "ga_tune.cli",
+        "--target",
+        "python",
+        "--function",
+        "ga_fitness_helpers:sleep_and_note_pid",
+    ]
+    command += ["--python-path", HERE, "--space", str(space_file), "--population", "4", "--generations", "1"]
+    command += ["--workers", "2", "--out", str(out), "--no-progress", "--no-report"]
+    log = tmp_path / "stderr.txt"
+    with open(log, "w") as err:
+        process = subprocess.Popen(command, stderr=err, env={**os.environ, "GA_PID_DIR": str(pids)})
+        deadline = time.monotonic() + 60
+        while len(list(pids.iterdir())) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        children = [int(path.stem) for path in pids.iterdir()]
+        assert len(children) == 2 and all(_alive(pid) for pid in children)
+        process.send_signal(stop)
+        process.wait(timeout=20)
+    if stop == signal.SIGTERM:  # handled like Ctrl-C: one message, status 130
+        assert process.returncode == 130 and "ga-tune resume" in log.read_text()
+    deadline = time.monotonic() + 10
+    while any(_alive(pid) for pid in children) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(pid) for pid in children)
+    assert (out / "checkpoint.json").exists() and lines(out / "journal.jsonl") == []  # nothing finished, nothing lost
