@@ -103,6 +103,19 @@ def first_epoch_reaching(success_rates: Sequence[float], threshold: float = 0.85
     return None
 
 
+def history_curves(history: Sequence[EpochRecord]) -> dict[str, list]:
+    """The per-epoch curves of a run (each :class:`EpochRecord` field but ``epoch``), as JSON-ready lists."""
+    return {
+        "success": [r.success_rate for r in history],
+        "reward": [r.test_reward for r in history],
+        "env_steps": [r.env_steps for r in history],
+        "episodes": [r.episodes for r in history],
+        "wall_time": [r.wall_time for r in history],
+        "train_q_mean": [r.train_q_mean for r in history],
+        "test_q_mean": [r.test_q_mean for r in history],
+    }
+
+
 def episode_length(env: VecEnv) -> int:
     """The ``TimeLimit`` of the env's episodes, or a ``ValueError`` saying how to fix its absence."""
     spec = env.get_attr("spec")[0]

@@ -181,7 +181,7 @@ class RunSpec:
         from stable_baselines3.common.env_util import make_vec_env
 
         from sb3_aacher.common.normalize import GoalVecNormalize
-        from sb3_aacher.epochs import EpochSchedule, evaluate, first_epoch_reaching, train_epochs
+        from sb3_aacher.epochs import EpochSchedule, evaluate, first_epoch_reaching, history_curves, train_epochs
         from sb3_aacher.presets import BASELINES_NORMALIZE
 
         torch.set_num_threads(1)
@@ -200,17 +200,12 @@ class RunSpec:
                 return threshold is not None and history[-1].success_rate >= threshold
 
             history = train_epochs(model, eval_env, schedule, stop=reached)
-            success = [r.success_rate for r in history]
+            curves = history_curves(history)
+            success = curves["success"]
             metrics: dict[str, Any] = {
                 "epochs_run": len(history),
                 "epochs_to_target": first_epoch_reaching(success, threshold) if threshold is not None else None,
-                "success": success,
-                "reward": [r.test_reward for r in history],
-                "env_steps": [r.env_steps for r in history],
-                "episodes": [r.episodes for r in history],
-                "wall_time": [r.wall_time for r in history],
-                "train_q_mean": [r.train_q_mean for r in history],
-                "test_q_mean": [r.test_q_mean for r in history],
+                **curves,
             }
             if self.final_test_episodes:
                 final = evaluate(model, eval_env, self.final_test_episodes)

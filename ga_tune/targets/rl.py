@@ -170,7 +170,7 @@ def is_goal_env(env: Any) -> bool:
 
 def run_epochs(model: Any, eval_env: Any, settings: RLSettings) -> tuple[float, dict[str, Any]]:
     """Train ``model`` until the target is reached or ``max_epochs``; return (fitness, metrics)."""
-    from sb3_aacher.epochs import EpochSchedule, first_epoch_reaching, train_epochs
+    from sb3_aacher.epochs import EpochSchedule, first_epoch_reaching, history_curves, train_epochs
 
     schedule = EpochSchedule(
         n_epochs=settings.max_epochs,
@@ -186,17 +186,7 @@ def run_epochs(model: Any, eval_env: Any, settings: RLSettings) -> tuple[float, 
     history = train_epochs(model, eval_env, schedule, stop=reached)
     epochs = first_epoch_reaching([r.success_rate for r in history], settings.threshold, settings.consecutive)
     fitness = 1.0 / epochs if epochs is not None else settings.unreached()
-    metrics = {
-        "epochs_to_target": epochs,
-        "epochs_run": len(history),
-        "success": [r.success_rate for r in history],
-        "reward": [r.test_reward for r in history],
-        "env_steps": [r.env_steps for r in history],
-        "episodes": [r.episodes for r in history],
-        "wall_time": [r.wall_time for r in history],
-        "train_q_mean": [r.train_q_mean for r in history],
-        "test_q_mean": [r.test_q_mean for r in history],
-    }
+    metrics = {"epochs_to_target": epochs, "epochs_run": len(history), **history_curves(history)}
     return fitness, metrics
 
 
