@@ -130,9 +130,16 @@ class FeatureTracker:
                     self._previous_image, image, self._points, guess, flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **self._lk
                 )
                 forward = forward.reshape(-1, 2)
+                # Track back from the prediction too: started at zero flow, the backward pass fails on exactly the
+                # large flows the prediction made trackable, and the forward-backward check would drop them.
+                back_guess = (forward - (guess.reshape(-1, 2) - self._points)).reshape(-1, 1, 2).astype(np.float32)
+                backward, status_back, _ = cv2.calcOpticalFlowPyrLK(
+                    image, self._previous_image, forward, back_guess, flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **self._lk
+                )
             else:
                 forward, status, _ = cv2.calcOpticalFlowPyrLK(self._previous_image, image, self._points, None, **self._lk)
-            backward, status_back, _ = cv2.calcOpticalFlowPyrLK(image, self._previous_image, forward, None, **self._lk)
+                backward, status_back, _ = cv2.calcOpticalFlowPyrLK(image, self._previous_image, forward, None, **self._lk)
+            backward = backward.reshape(-1, 2)
             height, width = image.shape
             inside = (forward[:, 0] >= 0) & (forward[:, 0] <= width - 1) & (forward[:, 1] >= 0) & (forward[:, 1] <= height - 1)
             round_trip = np.linalg.norm(backward - self._points, axis=1)

@@ -198,6 +198,25 @@ def test_tracker_follows_a_shift_and_rejects_dynamic_features():
     ]
 
 
+def test_tracker_keeps_a_predicted_flow_too_large_for_the_pyramid():
+    # 60 px of flow on a fine texture: the pyramid cannot find it from zero, the motion prior's prediction can. The
+    # forward-backward check must then track back from the prediction too, or it drops every such track.
+    rng = np.random.default_rng(4)
+    blocks = rng.integers(0, 255, (100, 166)).astype(np.uint8)
+    big = cv2.GaussianBlur(cv2.resize(blocks, (498, 300), interpolation=cv2.INTER_NEAREST), (3, 3), 0)
+    first, second = big[20:260, 100:420], big[20:260, 40:360]  # content moves by (+60, 0) px
+    tracker = FeatureTracker(LimoConfig(max_features=300))
+    features = tracker.track(first)
+    truth = features.points + np.array([60.0, 0.0])
+    moved = tracker.track(second, predicted=truth)
+    in_view = np.all((truth > 8) & (truth < np.array([312, 232])), axis=1)
+    kept = np.isin(features.ids, moved.ids[moved.tracked])
+    assert in_view.sum() > 150 and (kept & in_view).sum() > 0.95 * in_view.sum()
+    position = dict(zip(moved.ids[moved.tracked], moved.points[moved.tracked]))
+    error = np.linalg.norm(np.array([position[i] for i in features.ids[kept]]) - truth[kept], axis=1)
+    assert np.median(error) < 0.05 and np.max(error) < 0.5
+
+
 def test_flow_outliers_flags_features_moving_against_their_neighbours():
     rng = np.random.default_rng(5)
     previous = rng.uniform(0, 300, (200, 2))
