@@ -122,23 +122,25 @@ class FeatureTracker:
         points = np.zeros((0, 2), dtype=np.float32)
         previous = np.zeros((0, 2), dtype=np.float32)
         if self._previous_image is not None and len(self._points):
-            if predicted is not None and len(predicted) == len(self._points) and np.all(np.isfinite(predicted)):
-                # Start from the motion prior's prediction: at highway speed the flow near the car exceeds what
-                # the pyramid finds from zero, and a tracker started at zero locks onto a wrong, too-short match.
-                guess = predicted.astype(np.float32).reshape(-1, 1, 2).copy()
-                forward, status, _ = cv2.calcOpticalFlowPyrLK(
-                    self._previous_image, image, self._points, guess, flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **self._lk
-                )
-                forward = forward.reshape(-1, 2)
-                # Track back from the prediction too: started at zero flow, the backward pass fails on exactly the
-                # large flows the prediction made trackable, and the forward-backward check would drop them.
-                back_guess = (forward - (guess.reshape(-1, 2) - self._points)).reshape(-1, 1, 2).astype(np.float32)
-                backward, status_back, _ = cv2.calcOpticalFlowPyrLK(
-                    image, self._previous_image, forward, back_guess, flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **self._lk
-                )
-            else:
-                forward, status, _ = cv2.calcOpticalFlowPyrLK(self._previous_image, image, self._points, None, **self._lk)
-                backward, status_back, _ = cv2.calcOpticalFlowPyrLK(image, self._previous_image, forward, None, **self._lk)
+            # Start from the motion prior's prediction (zero flow without one): at highway speed the flow near the
+            # car exceeds what the pyramid finds from zero, and a tracker started at zero locks onto a wrong match.
+            predicts = predicted is not None and len(predicted) == len(self._points) and np.all(np.isfinite(predicted))
+            guess = predicted.astype(np.float32) if predicts else self._points.copy()
+            forward, status, _ = cv2.calcOpticalFlowPyrLK(
+                self._previous_image,
+                image,
+                self._points,
+                guess.reshape(-1, 1, 2),
+                flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+                **self._lk,
+            )
+            forward = forward.reshape(-1, 2)
+            # Track back from the same guess of the flow: started at zero, the backward pass fails on exactly the
+            # large flows the prediction made trackable, and the forward-backward check would drop them.
+            back_guess = (forward - (guess - self._points)).reshape(-1, 1, 2)
+            backward, status_back, _ = cv2.calcOpticalFlowPyrLK(
+                image, self._previous_image, forward, back_guess, flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **self._lk
+            )
             backward = backward.reshape(-1, 2)
             height, width = image.shape
             inside = (forward[:, 0] >= 0) & (forward[:, 0] <= width - 1) & (forward[:, 1] >= 0) & (forward[:, 1] <= height - 1)

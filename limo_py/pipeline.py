@@ -202,17 +202,23 @@ class LimoOdometry:
     def poses(self) -> np.ndarray:
         """:return: (N, 4, 4) camera-to-world poses of all frames processed so far"""
         keyframes = sorted(self._keyframe_pose)
-        following = dict(zip(keyframes[:-1], keyframes[1:]))
+        # Per keyframe, the correction the adjustment gave the next keyframe against its frame-to-frame prediction
+        # (as a twist) and the frames between them; without a share of it the frames before a keyframe would jump.
+        corrections = {
+            reference: (
+                pose_vector(
+                    np.linalg.inv(self._keyframe_pose[reference] @ self._keyframe_prior[later]) @ self._keyframe_pose[later]
+                ),
+                later - reference,
+            )
+            for reference, later in zip(keyframes[:-1], keyframes[1:])
+        }
         poses = []
         for frame, (reference, relative) in enumerate(self._relative):
             pose = self._keyframe_pose[reference] @ relative
-            later = following.get(reference)
-            if later is not None and frame != reference:
-                # The adjustment moved the later keyframe away from its frame-to-frame prediction; without a share
-                # of that correction the frames before it would jump at the keyframe.
-                predicted = self._keyframe_pose[reference] @ self._keyframe_prior[later]
-                correction = pose_vector(np.linalg.inv(predicted) @ self._keyframe_pose[later])
-                pose = pose @ pose_matrix((frame - reference) / (later - reference) * correction)
+            if reference in corrections and frame != reference:
+                correction, span = corrections[reference]
+                pose = pose @ pose_matrix((frame - reference) / span * correction)
             poses.append(pose)
         return np.array(poses)
 

@@ -20,41 +20,23 @@ POPULATION, GENERATIONS, PAIRS = 8, 6, 2
 TOTAL = POPULATION + GENERATIONS * 2 * PAIRS
 
 
+def ga_tune_command(tmp_path, function, bits, out, *options):
+    """The ``ga-tune`` command line of a python-target run on a ``bits``-bit space, 2 workers, quiet."""
+    space_file = tmp_path / "space.yaml"
+    space_file.write_text(yaml.safe_dump(bit_space(bits).to_dict(), sort_keys=False))
+    command = [sys.executable, "-m", "ga_tune.cli", "--target", "python", "--function", function, "--python-path", HERE]
+    command += ["--space", str(space_file), "--workers", "2", "--out", str(out), "--no-progress", "--no-report"]
+    return command + list(options)
+
+
 def lines(path):
     return [line for line in path.read_text().splitlines(keepends=True) if line.endswith("\n")] if path.exists() else []
 
 
 def test_sigkill_then_resume_loses_and_repeats_nothing(tmp_path):
-    space_file = tmp_path / "space.yaml"
-    space_file.write_text(yaml.safe_dump(bit_space(12).to_dict(), sort_keys=False))
     out = tmp_path / "run"
-    command = [
-        sys.executable,
-        "-m",
-        "ga_tune.cli",
-        "--target",
-        "python",
-        "--function",
-        "ga_fitness_helpers:onemax_slow",
-        "--python-path",
-        HERE,
-        "--space",
-        str(space_file),
-        "--population",
-        str(POPULATION),
-        "--generations",
-        str(GENERATIONS),
-        "--pairs",
-        str(PAIRS),
-        "--workers",
-        "2",
-        "--seed",
-        "5",
-        "--out",
-        str(out),
-        "--no-progress",
-        "--no-report",
-    ]
+    command = ga_tune_command(tmp_path, "ga_fitness_helpers:onemax_slow", 12, out, "--population", str(POPULATION))
+    command += ["--generations", str(GENERATIONS), "--pairs", str(PAIRS), "--seed", "5"]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     journal = out / "journal.jsonl"
     deadline = time.monotonic() + 120
@@ -132,21 +114,11 @@ def _alive(pid):
 @pytest.mark.parametrize("stop", [signal.SIGTERM, signal.SIGKILL])
 def test_a_stopped_tuner_leaves_no_evaluation_running(tmp_path, stop):
     """A job scheduler's SIGTERM, or a kill -9, must not leave evaluations running on the machine."""
-    space_file = tmp_path / "space.yaml"
-    space_file.write_text(yaml.safe_dump(bit_space(4).to_dict(), sort_keys=False))
     out, pids = tmp_path / "run", tmp_path / "pids"
     pids.mkdir()
-    command = [
-        sys.executable,
-        "-m",
-        "ga_tune.cli",
-        "--target",
-        "python",
-        "--function",
-        "ga_fitness_helpers:sleep_and_note_pid",
-    ]
-    command += ["--python-path", HERE, "--space", str(space_file), "--population", "4", "--generations", "1"]
-    command += ["--workers", "2", "--out", str(out), "--no-progress", "--no-report"]
+    command = ga_tune_command(
+        tmp_path, "ga_fitness_helpers:sleep_and_note_pid", 4, out, "--population", "4", "--generations", "1"
+    )
     log = tmp_path / "stderr.txt"
     with open(log, "w") as err:
         process = subprocess.Popen(command, stderr=err, env={**os.environ, "GA_PID_DIR": str(pids)})
