@@ -2,11 +2,12 @@
 limo_py against KISS-ICP on synthetic KITTI-layout sequences, and GA-tuned against default LIMO parameters on
 sequences not used in tuning. Writes ``docs/results/limo_synth.md`` and plots ``docs/img/limo_*.png``.
 
-    python benchmarks/limo_synth.py                      # the documented run (about 40 minutes on 2 cores)
+    python benchmarks/limo_synth.py                      # the documented run (hours on 2 cores, most of it the GA)
     python benchmarks/limo_synth.py --frames 60 --skip-ga  # a quick look
 
-The GA part runs ``ga-tune --target limo`` into ``runs/limo_synth_ga``, or resumes it there: a finished run is
-reused, so the GA can run first on its own (or on a cluster) and the page be written afterwards.
+The GA part runs ``ga-tune --target limo`` into ``benchmarks/runs/limo_synth_ga`` (kept in git, so that a GA longer
+than one sitting resumes where it stopped), or resumes it there: a finished run is reused, so the GA can run first on
+its own (``ga-tune resume benchmarks/runs/limo_synth_ga``, or on a cluster) and the page be written afterwards.
 
 Sequences are rendered once into ``--data`` (``data/synth`` by default, git-ignored) and reused.
 """
@@ -26,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from limo_py.config import LimoConfig
-from limo_py.kitti import KittiSequence
+from limo_py.kitti import KittiFormatError, KittiSequence
 from limo_py.metrics import KITTI_LENGTHS, ape_rmse, kitti_errors
 from limo_py.pipeline import run_sequence
 from limo_py.plots import plot_errors, plot_trajectories
@@ -39,6 +40,7 @@ EVALUATION = [("00", "00", 0), ("01", "01", 1), ("04", "04", 1), ("d00", "00", 7
 TUNING = [("t01", "01", 0), ("t04", "04", 0), ("t01b", "01", 3), ("t04b", "04", 3)]
 #: pipeline (RANSAC) seeds every limo_py figure is averaged over
 PIPELINE_SEEDS = (0, 1, 2)
+GA_DIR = ROOT / "benchmarks" / "runs" / "limo_synth_ga"
 
 
 def machine() -> str:
@@ -64,9 +66,12 @@ def load_average() -> str:
 def ensure_sequence(data: Path, name: str, preset: str, seed: int, frames: int, rig: SensorRig) -> KittiSequence:
     seq_dir = data / "sequences" / name
     if seq_dir.is_dir():
-        sequence = KittiSequence(seq_dir)
-        if len(sequence) == frames and sequence.image_size == rig.image_size:
-            return sequence
+        try:
+            sequence = KittiSequence(seq_dir)
+            if len(sequence) == frames and sequence.image_size == rig.image_size:
+                return sequence
+        except KittiFormatError:  # a render that was killed part-way: render it again
+            pass
         shutil.rmtree(seq_dir)
     write_sequence(data, preset=preset, frames=frames, seed=seed, sequence=name, rig=rig)
     return KittiSequence(seq_dir)
@@ -165,7 +170,8 @@ def run_ga(args: argparse.Namespace, data: Path, out: Path) -> list[dict]:
         argv = ["--target", "limo", "--sequences", *[str(data / name) for name, _, _ in TUNING]]
         argv += ["--max-frames", str(args.tune_frames), "--lengths", "50", "100", "--mode", "steady-state"]
         argv += ["--population", str(args.population), "--generations", str(args.generations), "--pairs", str(args.pairs)]
-        argv += ["--executor", "process", "--workers", str(args.workers), "--timeout", "600"]
+        argv += ["--seeds-per-eval", str(args.seeds_per_eval)]
+        argv += ["--executor", "process", "--workers", str(args.workers), "--timeout", "1800"]
         argv += ["--out", str(out), "--no-report", "--seed", "1"]
     if ga_main(argv) != 0:
         raise RuntimeError("ga-tune failed")
@@ -201,8 +207,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--generations", type=int, default=5, help="steady-state GA steps (default 5)")
     parser.add_argument("--pairs", type=int, default=4, help="parent pairs per GA step, 2 children each (default 4)")
     parser.add_argument("--workers", type=int, default=1, help="concurrent GA evaluations (default 1)")
+    parser.add_argument("--seeds-per-eval", type=int, default=3, help="pipeline seeds averaged per GA evaluation (default 3)")
     parser.add_argument("--rescore", type=int, default=3, help="fittest GA chromosomes re-scored over seeds (default 3)")
-    parser.add_argument("--fresh-ga", action="store_true", help="delete runs/limo_synth_ga instead of resuming it")
+    parser.add_argument("--fresh-ga", action="store_true", help="delete the GA run folder instead of resuming it")
     parser.add_argument("--skip-ga", action="store_true")
     parser.add_argument("--results", default=str(ROOT / "docs" / "results" / "limo_synth.md"))
     parser.add_argument("--images", default=str(ROOT / "docs" / "img"))
@@ -299,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_ga:
         for name, preset, seed in TUNING:
             ensure_sequence(data, name, preset, seed, args.tune_frames, rig)
-        ga_dir = ROOT / "runs" / "limo_synth_ga"
+        ga_dir = GA_DIR
         evaluations = run_ga(args, data, ga_dir)
         from limo_py.ga_target import LimoFitness
 
@@ -340,13 +347,13 @@ def main(argv: list[str] | None = None) -> int:
             "",
             f"Tuned with `ga-tune --target limo` on {', '.join(n for n, _, _ in TUNING)} (presets 01 and 04, seeds 0 and 3, "
             f"{args.tune_frames} frames each, fitness 1 / mean devkit t_err over 50 and 100 m segments), steady-state GA, "
-            f"population {args.population}, {args.generations} steps of {args.pairs} pairs: {len(evaluations)} evaluations "
-            f"(run folder `runs/limo_synth_ga`). The {args.rescore} fittest were re-scored over every pipeline seed on the "
-            "tuning sequences and the best of them kept. Evaluated on the sequences of the accuracy table, none used in "
-            "tuning.",
+            f"population {args.population}, {args.generations} steps of {args.pairs} pairs: {len(evaluations)} evaluations, "
+            f"each the mean over {args.seeds_per_eval} pipeline seeds (run folder `{GA_DIR.relative_to(ROOT)}`). The "
+            f"{args.rescore} fittest were re-scored over every pipeline seed on the tuning sequences and the best of them "
+            "kept. Evaluated on the sequences of the accuracy table, none used in tuning.",
             f"Fitness on the tuning sequences (mean over pipeline seeds): defaults {default_fitness:.3f}, GA best "
             f"{best_fitness:.3f}. The defaults' fitness would rank {default_rank} of {len(evaluations) + 1} in the GA's "
-            "journal (one pipeline seed per entry).",
+            "journal.",
             "",
             "| parameter | default | GA |",
             "|---|---|---|",

@@ -40,6 +40,12 @@ class LimoConfig:
     :param semantic_window_px: half side of the label neighbourhood scanned around each feature
     :param dynamic_fraction: a feature is rejected when more than this fraction of its neighbourhood is dynamic
     :param dynamic_labels: label ids of moving classes (cars, people)
+    :param moving_object_window_px: half side of the window in which a feature counts as at an object's edge. Each
+        connected region of dynamic labels is an object; it is moving when its edge features' median reprojection
+        error, under the motion estimated without them, exceeds ``moving_object_px``. Edge features of moving objects
+        are left out of the motion and the landmarks (0 turns this off: LIMO's label check alone)
+    :param moving_object_px: median reprojection error above which an object is moving
+    :param moving_object_min_features: an object with fewer edge features with depth counts as moving
     :param vegetation_labels: label ids of vegetation
     :param ground_labels: label ids of the ground (road, sidewalk, terrain)
 
@@ -116,6 +122,9 @@ class LimoConfig:
     semantic_window_px: int = 3
     dynamic_fraction: float = 0.5
     dynamic_labels: tuple[int, ...] = labels.DYNAMIC_LABELS
+    moving_object_window_px: int = 5
+    moving_object_px: float = 3.0
+    moving_object_min_features: int = 3
     vegetation_labels: tuple[int, ...] = labels.VEGETATION_LABELS
     ground_labels: tuple[int, ...] = labels.GROUND_LABELS
 
@@ -173,7 +182,9 @@ class LimoConfig:
         _positive(self, "motion_reprojection_cauchy_px", "motion_epipolar_cauchy_px", "keyframe_interval_s")
         _positive(self, "near_depth_m", "ba_reprojection_cauchy_px", "ba_depth_cauchy_m", "ba_reprojection_weight")
         _non_negative(self, "flow_outlier_px", "flow_outlier_angle_deg", "min_triangle_area_px2", "keyframe_min_translation_m")
-        _non_negative(self, "ba_scale_weight", "ba_depth_weight", "semantic_window_px")
+        _non_negative(self, "ba_scale_weight", "ba_depth_weight", "semantic_window_px", "moving_object_window_px")
+        _positive(self, "moving_object_px")
+        _positive_int(self, "moving_object_min_features")
         _unit_interval(self, "dynamic_fraction", "ground_min_inlier_fraction", "vegetation_weight")
         _unit_interval(self, "outlier_rejection_quantile")
         for name in ("max_landmarks_near", "max_landmarks_middle", "max_landmarks_far"):

@@ -16,7 +16,8 @@ from limo_py.ground import fit_ground_plane
 from limo_py.keyframes import Keyframe, KeyframeSelector
 from limo_py.kitti import Calibration, KittiSequence
 from limo_py.landmarks import select_landmarks
-from limo_py.motion import estimate_motion
+from limo_py.motion import estimate_motion, project
+from limo_py.moving_objects import moving_object_ids, object_map, touching_object
 from limo_py.se3 import pose_matrix, pose_vector
 
 #: Fewest landmarks worth a bundle adjustment.
@@ -37,6 +38,8 @@ class OdometryStats:
     :param keyframes: frame indices of the keyframes
     :param ba_runs: bundle adjustments run
     :param ba_resolves: re-solves after quantile outlier rejection
+    :param moving_objects: objects judged moving per frame (their edge features are left out)
+    :param parked_objects: objects judged parked per frame
     :param seconds: processing time per frame (without reading the files)
     """
 
@@ -45,6 +48,8 @@ class OdometryStats:
     keyframes: list[int] = field(default_factory=list)
     ba_runs: int = 0
     ba_resolves: int = 0
+    moving_objects: list[int] = field(default_factory=list)
+    parked_objects: list[int] = field(default_factory=list)
     seconds: list[float] = field(default_factory=list)
 
     @property
@@ -115,8 +120,18 @@ class LimoOdometry:
             feature_labels=features.labels if label_image is not None else None,
         ).depth
 
+        objects = (
+            object_map(label_image, c.dynamic_labels)
+            if label_image is not None and c.moving_object_window_px > 0
+            else np.zeros((1, 1), np.int32)
+        )
+        touching = touching_object(objects, features.points, c.moving_object_window_px)
+        residuals = np.full(len(features.ids), np.nan)
         if self._previous is None:
             pose = np.eye(4)
+            moving = moving_object_ids(
+                touching, residuals, threshold_px=c.moving_object_px, min_features=c.moving_object_min_features
+            )  # nothing judged yet: every object counts as moving
         else:
             previous_ids, previous_depths, previous_pose = self._previous
             tracked = features.tracked
@@ -127,39 +142,72 @@ class LimoOdometry:
             before, after = features.previous_points[tracked], features.points[tracked]
             has_depth = np.isfinite(depth_before)
             points_3d = (np.c_[before[has_depth], np.ones(has_depth.sum())] @ self._k_inv.T) * depth_before[has_depth, None]
-            estimate = estimate_motion(
-                points_3d,
-                after[has_depth],
-                before[~has_depth],
-                after[~has_depth],
-                self.camera_matrix,
-                prior=self._last_motion,
-                reprojection_scale_px=c.motion_reprojection_cauchy_px,
-                epipolar_scale_px=c.motion_epipolar_cauchy_px,
-                min_pnp_points=c.motion_min_pnp_points,
-                max_iterations=c.motion_max_iterations,
+            # First the motion without the features at object edges, then each object judged by its edge features'
+            # residuals under it, and the motion again with the features of the parked objects.
+            near_object = touching[tracked] > 0
+            if (~near_object).sum() < c.min_tracked_features:
+                near_object[:] = False
+            motion = self._motion(points_3d, after, before, has_depth, ~near_object)
+            residual = np.full(len(before), np.nan)
+            residual[has_depth] = np.linalg.norm(
+                project(points_3d @ motion[:3, :3].T + motion[:3, 3], self.camera_matrix) - after[has_depth], axis=1
             )
-            if not np.all(np.isfinite(estimate.motion)):
-                raise TrackingLostError(f"frame {frame}: the motion estimate is not finite")
-            self._last_motion = estimate.motion
-            pose = previous_pose @ np.linalg.inv(estimate.motion)
+            residuals[np.flatnonzero(tracked)] = residual
+            moving = moving_object_ids(
+                touching, residuals, threshold_px=c.moving_object_px, min_features=c.moving_object_min_features
+            )
+            on_moving = np.isin(touching[tracked], list(moving))
+            if not np.array_equal(on_moving, near_object):
+                motion = self._motion(points_3d, after, before, has_depth, ~on_moving)
+            self._last_motion = motion
+            pose = previous_pose @ np.linalg.inv(motion)
 
         reference = self._relative[-1][0] if self._relative else frame
         since_keyframe = np.linalg.inv(self._keyframe_pose[reference]) @ pose if self._keyframe_pose else np.eye(4)
         if self._selector.is_keyframe(time_s, since_keyframe):
             if self._keyframe_pose:
                 self._keyframe_prior[frame] = since_keyframe
-            pose = self._add_keyframe(
-                Keyframe(frame=frame, ids=features.ids, points=features.points, depths=depths, labels=features.labels), pose
+            static = ~np.isin(touching, list(moving))  # moving objects' features never become landmarks
+            keyframe = Keyframe(
+                frame=frame,
+                ids=features.ids[static],
+                points=features.points[static],
+                depths=depths[static],
+                labels=features.labels[static],
             )
+            pose = self._add_keyframe(keyframe, pose)
             reference = frame
         self._relative.append((reference, np.linalg.inv(self._keyframe_pose[reference]) @ pose))
         self._previous = (features.ids, depths, pose)
         self._previous_points = features.points
         self.stats.features.append(len(features.ids))
         self.stats.with_depth.append(int(np.isfinite(depths).sum()))
+        self.stats.moving_objects.append(len(moving))
+        self.stats.parked_objects.append(len(np.unique(touching[touching > 0])) - len(moving))
         self.stats.seconds.append(time.perf_counter() - start)
         return pose
+
+    def _motion(
+        self, points_3d: np.ndarray, after: np.ndarray, before: np.ndarray, has_depth: np.ndarray, use: np.ndarray
+    ) -> np.ndarray:
+        """The frame-to-frame motion from the tracked features ``use`` selects (``has_depth`` marks those with a
+        3-D point in ``points_3d``; ``before`` and ``after`` are all tracked features' pixels)."""
+        c = self.config
+        estimate = estimate_motion(
+            points_3d[use[has_depth]],
+            after[has_depth & use],
+            before[~has_depth & use],
+            after[~has_depth & use],
+            self.camera_matrix,
+            prior=self._last_motion,
+            reprojection_scale_px=c.motion_reprojection_cauchy_px,
+            epipolar_scale_px=c.motion_epipolar_cauchy_px,
+            min_pnp_points=c.motion_min_pnp_points,
+            max_iterations=c.motion_max_iterations,
+        )
+        if not np.all(np.isfinite(estimate.motion)):
+            raise TrackingLostError(f"frame {len(self._relative)}: the motion estimate is not finite")
+        return estimate.motion
 
     def _predict(self) -> np.ndarray | None:
         """Where the previous features should appear under the constant-velocity prior (features without depth

@@ -84,3 +84,29 @@ def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
     assert "| AACHER A2C5 UTD1 | 1 |" in page and "Do-nothing floor on FetchPush-v4" in page
     assert main_guard(beyond.main, [*argv[:-2], "--page", str(tmp_path / "p.md"), "--epoch-steps", "150"]) == 2
     assert main_guard(beyond.main, ["--settings", "SAC", "--out", str(tmp_path)]) == 2
+
+
+def test_table_4_1_mpi_batch_scales_the_batch_by_the_workers_and_gets_its_own_row(tmp_path: Path) -> None:
+    import argparse
+
+    import table_4_1
+
+    args = argparse.Namespace(epochs=25, n_cycles=15, test_episodes=100, mpi_batch=False)
+    plain = table_4_1.build_spec("A10C10", "FetchPush-v4", 6, args)
+    mpi = table_4_1.build_spec("A10C10", "FetchPush-v4", 6, argparse.Namespace(**{**vars(args), "mpi_batch": True}))
+    assert (plain.hyperparams["batch_size"], mpi.hyperparams["batch_size"]) == (256, 1536)
+    assert plain.key(0) != mpi.key(0)  # a different run, resumed separately
+    # The committed 6-worker runs keep their keys: the flag changes nothing unless it is given.
+    committed = {json.loads(line)["key"] for line in (REPRODUCE / "runs" / "table_4_1.jsonl").read_text().splitlines()}
+    assert plain.key(0) in committed
+
+    def record(spec, success: float) -> dict:
+        metrics = {"env_steps": [9000, 18000], "success": [0.0, success], "reward": [-50.0, -40.0], "epochs_run": 2}
+        metrics["final"] = {"episodes": 100, "success": success, "reward": -40.0, "test_q_mean": -30.0}
+        return {"key": spec.key(0), "status": "ok", "setting": spec.setting, "env": spec.env_id, "seed": 0,
+                "n_envs": 6, "spec": {"hyperparams": spec.hyperparams}, "metrics": metrics}  # fmt: skip
+
+    page = tmp_path / "table_4_1.md"
+    table_4_1.render([record(plain, 0.06), record(mpi, 0.5)], {}, page, "cmd")
+    text = page.read_text()
+    assert "| A10C10 | 6 | 256 | 0.06 / -40.0" in text and "| A10C10 | 6 | 1536 | 0.50 / -40.0" in text

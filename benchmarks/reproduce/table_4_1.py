@@ -9,7 +9,9 @@ observations normalised); ``DDPG+HER`` is its A1C1 (one actor, one critic), i.e.
 An epoch is 15 cycles x [2 episodes of 50 steps per worker, then 15 gradient steps], then 10 test episodes; after
 ``--epochs`` (25) the numbers in the table come from ``--test-episodes`` (100) more deterministic test episodes.
 ``--n-envs 1`` is 25 x 15 x 100 = 37,500 env steps; ``--n-envs 6`` (the authors' ``num_cpu``) 225,000, with the same
-number of gradient steps. Results go to ``<out>/table_4_1.jsonl`` (a rerun resumes), the page to ``--page``.
+number of gradient steps. The authors' MPI workers each sampled a batch of 256 and averaged their gradients, so each of
+their gradient steps saw 256 x workers samples; ``--mpi-batch`` does the same here (batch 1536 at 6 workers). Results go
+to ``<out>/table_4_1.jsonl`` (a rerun resumes), the page to ``--page``.
 """
 
 from __future__ import annotations
@@ -74,6 +76,8 @@ def build_spec(setting: str, env_id: str, n_envs: int, args: argparse.Namespace)
     """The :class:`RunSpec` of ``setting`` on ``env_id`` with ``n_envs`` workers."""
     n_actors, n_critics = SETTINGS[setting]
     hyperparams = {**zoo_hyperparams("aacher.yml", env_id), "n_actors": n_actors, "n_critics": n_critics}
+    if args.mpi_batch:  # one gradient step over every worker's batch, as MPI gradient averaging
+        hyperparams["batch_size"] *= n_envs
     schedule = {
         "n_epochs": args.epochs,
         "n_cycles": args.n_cycles,
@@ -93,16 +97,17 @@ def build_spec(setting: str, env_id: str, n_envs: int, args: argparse.Namespace)
 
 
 def render(records: list[dict], env_floors: dict[str, dict], page: Path, command: str) -> None:
-    """Write the table and plots of every finished (setting, env, workers) in ``records`` to ``page``."""
-    groups = latest_groups(records, "setting", "env", "n_envs")
-    envs = sorted({env for _, env, _ in groups}, key=lambda e: (e.startswith("Fetch"), e))
-    budgets = sorted({n for _, _, n in groups})
+    """Write the table and plots of every finished (setting, env, workers, batch) in ``records`` to ``page``."""
+    records = [{**r, "batch": r["spec"]["hyperparams"]["batch_size"]} for r in records]
+    groups = latest_groups(records, "setting", "env", "n_envs", "batch")
+    envs = sorted({env for _, env, _, _ in groups}, key=lambda e: (e.startswith("Fetch"), e))
+    budgets = sorted({(n, b) for _, _, n, b in groups})
     rows = []
-    for n_envs in budgets:
+    for n_envs, batch in budgets:
         for setting in SETTINGS:
-            row = [setting, str(n_envs)]
+            row = [setting, str(n_envs), str(batch)]
             for env_id in envs:
-                members = groups.get((setting, env_id, n_envs), [])
+                members = groups.get((setting, env_id, n_envs, batch), [])
                 if not members:
                     row.append("not run")
                     continue
@@ -121,7 +126,7 @@ def render(records: list[dict], env_floors: dict[str, dict], page: Path, command
         for env_id in envs:
             values = PAPER[setting].get("AuboReach" if env_id.startswith("AuboReach") else env_id)
             cells.append(" / ".join(str(v) for v in values) if values else "-")
-        paper_rows.append([setting, "6 (225,000 steps)", *cells])
+        paper_rows.append([setting, "6 (225,000 steps)", "256 per worker, MPI-averaged", *cells])
 
     sections = [
         f"- machine: {machine_line()}",
@@ -135,12 +140,17 @@ def render(records: list[dict], env_floors: dict[str, dict], page: Path, command
             if env_id in env_floors
         ),
         "\n### Ours\n",
-        markdown_table(["setting", "workers", *envs], rows),
+        markdown_table(["setting", "workers", "batch", *envs], rows),
         "\n### Paper (Table 4.1, 20 runs)\n",
-        markdown_table(["setting", "workers", *envs], paper_rows),
+        markdown_table(["setting", "workers", "batch", *envs], paper_rows),
     ]
     for env_id in envs:
-        runs = {f"{s}, {n} worker(s)": groups[(s, env_id, n)] for n in budgets for s in SETTINGS if (s, env_id, n) in groups}
+        runs = {
+            f"{s}, {n} worker(s)" + (f", batch {b}" if b != 256 else ""): groups[(s, env_id, n, b)]
+            for n, b in budgets
+            for s in SETTINGS
+            if (s, env_id, n, b) in groups
+        }
         for metric in ("success", "reward"):
             image = page.parent / "img" / f"repro_table_4_1_{env_id}_{metric}.png"
             plot_curves(
@@ -161,6 +171,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--n-envs", default="1", help="comma-separated worker counts (budgets), e.g. '1,6' (default 1)")
     parser.add_argument("--n-cycles", type=int, default=15, help="cycles per epoch (default 15)")
     parser.add_argument("--test-episodes", type=int, default=100, help="final test episodes (default 100)")
+    parser.add_argument(
+        "--mpi-batch", action="store_true", help="batch size x workers, as the authors' MPI gradient averaging"
+    )
     parser.add_argument("--page", default="docs/results/table_4_1.md", help="results page (default docs/results/table_4_1.md)")
     args = parser.parse_args(argv)
     seeds, envs = parse_seeds(args.seeds), parse_envs(args.envs)

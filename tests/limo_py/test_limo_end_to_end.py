@@ -54,6 +54,15 @@ def test_bundle_adjustment_and_labels_are_used(dataset):
     assert stats.keyframes[:3] == [0, 3, 6]  # one keyframe every 0.3 s at 10 Hz
 
 
+def test_objects_are_judged_moving_or_parked_and_the_check_can_be_turned_off(dataset):
+    sequence = KittiSequence(dataset / "sequences" / "04")
+    _, stats = run_sequence(sequence, LimoConfig(), max_frames=20, progress=False)
+    # The street has parked cars along both kerbs and oncoming traffic.
+    assert sum(stats.moving_objects) > 0 and sum(stats.parked_objects) > 0
+    _, off = run_sequence(sequence, LimoConfig(moving_object_window_px=0), max_frames=20, progress=False)
+    assert sum(off.moving_objects) == sum(off.parked_objects) == 0
+
+
 def test_limo_eval_prints_the_errors_and_writes_the_plots(dataset, run_output, tmp_path, capsys):
     code = eval_main(
         ["--gt", str(dataset / "poses" / "04.txt"), "--est", str(run_output), "--plots", str(tmp_path), "--lengths", *LENGTHS]
