@@ -11,7 +11,7 @@ from tqdm import tqdm
 from limo_py.bundle_adjustment import bundle_adjust
 from limo_py.config import LimoConfig
 from limo_py.depth import estimate_depths, index_lidar, project_lidar
-from limo_py.features import FeatureTracker
+from limo_py.features import FeatureTracker, TrackedFeatures
 from limo_py.ground import fit_ground_plane
 from limo_py.keyframes import Keyframe, KeyframeSelector
 from limo_py.kitti import Calibration, KittiSequence
@@ -120,47 +120,24 @@ class LimoOdometry:
             feature_labels=features.labels if label_image is not None else None,
         ).depth
 
-        objects = (
-            object_map(label_image, c.dynamic_labels)
-            if label_image is not None and c.moving_object_window_px > 0
-            else np.zeros((1, 1), np.int32)
-        )
-        touching = touching_object(objects, features.points, c.moving_object_window_px)
-        residuals = np.full(len(features.ids), np.nan)
+        if label_image is not None and c.moving_object_window_px > 0:
+            objects = object_map(label_image, c.dynamic_labels)
+            touching = touching_object(objects, features.points, c.moving_object_window_px)
+        else:
+            touching = np.zeros(len(features.ids), dtype=np.int32)
         if self._previous is None:
             pose = np.eye(4)
+            # Nothing judged yet: every object counts as moving.
             moving = moving_object_ids(
-                touching, residuals, threshold_px=c.moving_object_px, min_features=c.moving_object_min_features
-            )  # nothing judged yet: every object counts as moving
+                touching,
+                np.full(len(touching), np.nan),
+                threshold_px=c.moving_object_px,
+                min_features=c.moving_object_min_features,
+            )
         else:
-            previous_ids, previous_depths, previous_pose = self._previous
-            tracked = features.tracked
-            if tracked.sum() < c.min_tracked_features:
-                count = int(tracked.sum())
-                raise TrackingLostError(f"frame {frame}: only {count} features tracked ({c.min_tracked_features=})")
-            depth_before = previous_depths[np.searchsorted(previous_ids, features.ids[tracked])]
-            before, after = features.previous_points[tracked], features.points[tracked]
-            has_depth = np.isfinite(depth_before)
-            points_3d = (np.c_[before[has_depth], np.ones(has_depth.sum())] @ self._k_inv.T) * depth_before[has_depth, None]
-            # First the motion without the features at object edges, then each object judged by its edge features'
-            # residuals under it, and the motion again with the features of the parked objects.
-            near_object = touching[tracked] > 0
-            if (~near_object).sum() < c.min_tracked_features:
-                near_object[:] = False
-            motion = self._motion(points_3d, after, before, has_depth, ~near_object)
-            residual = np.full(len(before), np.nan)
-            residual[has_depth] = np.linalg.norm(
-                project(points_3d @ motion[:3, :3].T + motion[:3, 3], self.camera_matrix) - after[has_depth], axis=1
-            )
-            residuals[np.flatnonzero(tracked)] = residual
-            moving = moving_object_ids(
-                touching, residuals, threshold_px=c.moving_object_px, min_features=c.moving_object_min_features
-            )
-            on_moving = np.isin(touching[tracked], list(moving))
-            if not np.array_equal(on_moving, near_object):
-                motion = self._motion(points_3d, after, before, has_depth, ~on_moving)
+            motion, moving = self._frame_motion(features, touching, frame)
             self._last_motion = motion
-            pose = previous_pose @ np.linalg.inv(motion)
+            pose = self._previous[2] @ np.linalg.inv(motion)
 
         reference = self._relative[-1][0] if self._relative else frame
         since_keyframe = np.linalg.inv(self._keyframe_pose[reference]) @ pose if self._keyframe_pose else np.eye(4)
@@ -186,6 +163,43 @@ class LimoOdometry:
         self.stats.parked_objects.append(len(np.unique(touching[touching > 0])) - len(moving))
         self.stats.seconds.append(time.perf_counter() - start)
         return pose
+
+    def _frame_motion(self, features: TrackedFeatures, touching: np.ndarray, frame: int) -> tuple[np.ndarray, set[int]]:
+        """
+        The motion from the previous frame: first without the features at object edges, then each object judged by
+        its edge features' residuals under that motion, then the motion again with the parked objects' features.
+
+        :param features: this frame's features
+        :param touching: (N,) the object at each feature's edge (0 for none)
+        :param frame: this frame's index (for the error message)
+        :return: the 4x4 motion and the ids of the moving objects
+        :raises TrackingLostError: when too few features are tracked or the motion is not finite
+        """
+        c = self.config
+        previous_ids, previous_depths, _ = self._previous
+        tracked = features.tracked
+        if tracked.sum() < c.min_tracked_features:
+            count = int(tracked.sum())
+            raise TrackingLostError(f"frame {frame}: only {count} features tracked ({c.min_tracked_features=})")
+        depth_before = previous_depths[np.searchsorted(previous_ids, features.ids[tracked])]
+        before, after = features.previous_points[tracked], features.points[tracked]
+        has_depth = np.isfinite(depth_before)
+        points_3d = (np.c_[before[has_depth], np.ones(has_depth.sum())] @ self._k_inv.T) * depth_before[has_depth, None]
+        near_object = touching[tracked] > 0
+        if (~near_object).sum() < c.min_tracked_features:
+            near_object[:] = False
+        motion = self._motion(points_3d, after, before, has_depth, ~near_object)
+        residuals = np.full(len(touching), np.nan)
+        residuals[np.flatnonzero(tracked)[has_depth]] = np.linalg.norm(
+            project(points_3d @ motion[:3, :3].T + motion[:3, 3], self.camera_matrix) - after[has_depth], axis=1
+        )
+        moving = moving_object_ids(
+            touching, residuals, threshold_px=c.moving_object_px, min_features=c.moving_object_min_features
+        )
+        on_moving = np.isin(touching[tracked], list(moving))
+        if not np.array_equal(on_moving, near_object):
+            motion = self._motion(points_3d, after, before, has_depth, ~on_moving)
+        return motion, moving
 
     def _motion(
         self, points_3d: np.ndarray, after: np.ndarray, before: np.ndarray, has_depth: np.ndarray, use: np.ndarray
