@@ -306,8 +306,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_ga:
         for name, preset, seed in TUNING:
             ensure_sequence(data, name, preset, seed, args.tune_frames, rig)
-        ga_dir = GA_DIR
-        evaluations = run_ga(args, data, ga_dir)
+        evaluations = run_ga(args, data, GA_DIR)
         from limo_py.ga_target import LimoFitness
 
         tuning_fitness = LimoFitness(

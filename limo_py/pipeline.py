@@ -125,15 +125,10 @@ class LimoOdometry:
             touching = touching_object(objects, features.points, c.moving_object_window_px)
         else:
             touching = np.zeros(len(features.ids), dtype=np.int32)
+        objects_seen = set(np.unique(touching[touching > 0]).tolist())
         if self._previous is None:
             pose = np.eye(4)
-            # Nothing judged yet: every object counts as moving.
-            moving = moving_object_ids(
-                touching,
-                np.full(len(touching), np.nan),
-                threshold_px=c.moving_object_px,
-                min_features=c.moving_object_min_features,
-            )
+            moving = objects_seen  # nothing judged yet: every object counts as moving
         else:
             motion, moving = self._frame_motion(features, touching, frame)
             self._last_motion = motion
@@ -160,7 +155,7 @@ class LimoOdometry:
         self.stats.features.append(len(features.ids))
         self.stats.with_depth.append(int(np.isfinite(depths).sum()))
         self.stats.moving_objects.append(len(moving))
-        self.stats.parked_objects.append(len(np.unique(touching[touching > 0])) - len(moving))
+        self.stats.parked_objects.append(len(objects_seen - moving))
         self.stats.seconds.append(time.perf_counter() - start)
         return pose
 
