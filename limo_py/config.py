@@ -32,6 +32,11 @@ class LimoConfig:
     :param klt_window_px: side of the KLT search window; small, because a translation-only tracker lags behind
         the image expansion of a forward-moving camera (a 21 px window biased the scale by -1.5 % here, 11 px by -0.5 %)
     :param klt_pyramid_levels: pyramid levels of the KLT tracker
+    :param klt_subpixel_window_px: half side of the window in which each tracked point is re-localised onto its
+        corner after every KLT step (``cv2.cornerSubPix``), so that the error of a long track stops adding up; 0 (the
+        default) leaves the KLT positions alone. 4, the detector's window, makes a detected corner a fixed point. On
+        the synthetic sequences it halved r_err on some and raised t_err on others (docs/results/limo_synth.md)
+    :param klt_subpixel_max_shift_px: a re-localisation that moves a point further than this is ignored
     :param max_forward_backward_px: a track is dropped when tracking back lands further than this from its start
     :param flow_neighbours: neighbours compared in the flow-based outlier rejection
     :param flow_outlier_px: a feature whose flow differs from its neighbours' median flow by more than this and
@@ -115,6 +120,8 @@ class LimoConfig:
     feature_min_distance_px: int = 9
     klt_window_px: int = 11
     klt_pyramid_levels: int = 4
+    klt_subpixel_window_px: int = 0
+    klt_subpixel_max_shift_px: float = 1.0
     max_forward_backward_px: float = 1.0
     flow_neighbours: int = 8
     flow_outlier_px: float = 3.0
@@ -183,14 +190,12 @@ class LimoConfig:
         _positive(self, "near_depth_m", "ba_reprojection_cauchy_px", "ba_depth_cauchy_m", "ba_reprojection_weight")
         _non_negative(self, "flow_outlier_px", "flow_outlier_angle_deg", "min_triangle_area_px2", "keyframe_min_translation_m")
         _non_negative(self, "ba_scale_weight", "ba_depth_weight", "semantic_window_px", "moving_object_window_px")
+        _positive(self, "klt_subpixel_max_shift_px")
         _positive(self, "moving_object_px")
         _positive_int(self, "moving_object_min_features")
         _unit_interval(self, "dynamic_fraction", "ground_min_inlier_fraction", "vegetation_weight")
         _unit_interval(self, "outlier_rejection_quantile")
-        for name in ("max_landmarks_near", "max_landmarks_middle", "max_landmarks_far"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-                raise ValueError(f"{name}={value!r} must be an integer >= 0")
+        _non_negative_int(self, "max_landmarks_near", "max_landmarks_middle", "max_landmarks_far", "klt_subpixel_window_px")
         if self.klt_window_px < 3 or self.klt_window_px % 2 == 0:
             raise ValueError(f"klt_window_px={self.klt_window_px!r} must be an odd integer >= 3")
         if self.max_foreground_points < self.min_foreground_points or self.min_foreground_points < 3:
@@ -233,6 +238,13 @@ def _positive_int(config: LimoConfig, *names: str) -> None:
         value = getattr(config, name)
         if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
             raise ValueError(f"{name}={value!r} must be an integer > 0")
+
+
+def _non_negative_int(config: LimoConfig, *names: str) -> None:
+    for name in names:
+        value = getattr(config, name)
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            raise ValueError(f"{name}={value!r} must be an integer >= 0")
 
 
 def _positive(config: LimoConfig, *names: str) -> None:

@@ -1,7 +1,7 @@
 """
 Feature detection and tracking (viso2-style): Shi-Tomasi corners with non-maximum suppression and sub-pixel
-refinement, pyramidal KLT tracking with a forward-backward check, flow-based outlier rejection against the
-neighbours' flow, and rejection of features on dynamic semantic classes.
+refinement, pyramidal KLT tracking with a forward-backward check, sub-pixel re-localisation of the tracked corners,
+flow-based outlier rejection against the neighbours' flow, and rejection of features on dynamic semantic classes.
 """
 
 from __future__ import annotations
@@ -13,6 +13,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from limo_py.config import LimoConfig
+
+#: Stopping rule of OpenCV's sub-pixel corner refinement (20 iterations or a step below 0.01 px).
+SUBPIXEL_CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.01)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -155,6 +158,7 @@ class FeatureTracker:
                 max_angle_deg=c.flow_outlier_angle_deg,
             )
             ids, points, previous = ids[~outliers], points[~outliers], previous[~outliers]
+            points = self._relocalise(image, points)
         new_points = self._detect(image, points)
         new_ids = np.arange(self._next_id, self._next_id + len(new_points))
         self._next_id += len(new_points)
@@ -172,6 +176,19 @@ class FeatureTracker:
         return TrackedFeatures(
             ids=ids, points=points.astype(np.float64), previous_points=previous.astype(np.float64), labels=feature_labels
         )
+
+    def _relocalise(self, image: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Move each tracked point onto the corner's sub-pixel position in the new image. KLT only adds up
+        frame-to-frame shifts, so its error accumulates along a track (viso2 re-detects its corners every frame);
+        a refinement that moves further than ``klt_subpixel_max_shift_px`` jumped to another corner and is ignored."""
+        c = self.config
+        if c.klt_subpixel_window_px == 0 or not len(points):
+            return points
+        window = (c.klt_subpixel_window_px, c.klt_subpixel_window_px)
+        refined = cv2.cornerSubPix(image, points.reshape(-1, 1, 2).copy(), window, (-1, -1), SUBPIXEL_CRITERIA)
+        refined = refined.reshape(-1, 2)
+        close = np.linalg.norm(refined - points, axis=1) < c.klt_subpixel_max_shift_px
+        return np.where(close[:, None], refined, points).astype(np.float32)
 
     def _detect(self, image: np.ndarray, existing: np.ndarray) -> np.ndarray:
         c = self.config
@@ -191,7 +208,5 @@ class FeatureTracker:
         )
         if corners is None:
             return np.zeros((0, 2), np.float32)
-        corners = cv2.cornerSubPix(
-            image, corners, (4, 4), (-1, -1), (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.01)
-        )
+        corners = cv2.cornerSubPix(image, corners, (4, 4), (-1, -1), SUBPIXEL_CRITERIA)
         return corners.reshape(-1, 2).astype(np.float32)

@@ -217,6 +217,31 @@ def test_tracker_keeps_a_predicted_flow_too_large_for_the_pyramid():
     assert np.median(error) < 0.05 and np.max(error) < 0.5
 
 
+def test_tracked_points_are_relocalised_onto_their_corner():
+    # A bright square whose corner lies at a sub-pixel position, drawn at 8x and averaged down (fine pixel 8 x + 4
+    # is the first one right of coarse coordinate x).
+    true_corner = np.array([60.375, 40.625])
+    fine = np.zeros((120 * 8, 160 * 8), np.float32)
+    fine[int(true_corner[1] * 8 + 4) :, int(true_corner[0] * 8 + 4) :] = 200.0
+    image = cv2.GaussianBlur(cv2.resize(fine, (160, 120), interpolation=cv2.INTER_AREA), (3, 3), 0).astype(np.uint8)
+    drifted = np.array([[60.9, 40.2], [60.0, 41.0], [60.8, 41.1]], np.float32)  # where drifting tracks got to
+
+    # Every drifted track lands on one repeatable position near the corner, so the error stops adding up along the
+    # track (cornerSubPix's own bias on an 8-bit L-corner is about 0.2 px, the same in every frame).
+    refined = FeatureTracker(LimoConfig(klt_subpixel_window_px=4))._relocalise(image, drifted)
+    assert np.max(np.linalg.norm(refined - refined.mean(axis=0), axis=1)) < 0.01
+    assert np.linalg.norm(refined[0] - true_corner) < 0.3
+    off = FeatureTracker(LimoConfig())._relocalise(image, drifted)  # off by default
+    np.testing.assert_array_equal(off, drifted)
+    # A refinement that would move a point further than allowed (onto another corner) is ignored.
+    capped = FeatureTracker(LimoConfig(klt_subpixel_window_px=4, klt_subpixel_max_shift_px=0.3))._relocalise(image, drifted)
+    np.testing.assert_array_equal(capped, drifted)
+    with pytest.raises(ValueError, match=r"klt_subpixel_window_px=1\.5 must be an integer >= 0"):
+        LimoConfig(klt_subpixel_window_px=1.5)
+    with pytest.raises(ValueError, match=r"klt_subpixel_max_shift_px=0 must be > 0"):
+        LimoConfig(klt_subpixel_max_shift_px=0)
+
+
 def test_flow_outliers_flags_features_moving_against_their_neighbours():
     rng = np.random.default_rng(5)
     previous = rng.uniform(0, 300, (200, 2))
