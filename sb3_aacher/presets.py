@@ -1,24 +1,21 @@
-"""OpenAI baselines' DDPG+HER in SB3 terms: its hyperparameters, and the DDPG class that accepts all of them.
+"""OpenAI baselines' DDPG+HER in SB3 terms: its hyperparameters, and the class that has all of its parts.
 
 The baselines defaults (``baselines/her/experiment/config.py``; SPEC sections 1-2) are gamma 0.98, polyak 0.95
 (SB3 ``tau = 1 - polyak = 0.05``), Adam lr 1e-3 for actor and critic, ``random_eps`` 0.3, ``noise_eps`` 0.2, batch
 256, a 1e6 replay buffer, HER ``future`` with k = 4, 3 hidden layers of 256, observations normalised (running mean
-and std, clipped to +-5) and an L2 penalty on the actions (``action_l2`` 1.0; plain SB3 DDPG has no such term, AACHER
-has it). :data:`BASELINES_DDPG_HER` holds the constructor keywords, :data:`BASELINES_NORMALIZE` the ``VecNormalize``
-keywords.
+and std, clipped to +-5), an L2 penalty on the actions (``action_l2`` 1.0) and the TD target clipped to
+``[-1/(1-gamma), 0]`` (``clip_return``). :data:`BASELINES_DDPG_HER` holds the constructor keywords,
+:data:`BASELINES_NORMALIZE` the ``VecNormalize`` keywords.
 
-
-:class:`BaselinesDDPG` is SB3's DDPG with separate actor and critic learning rates
-(:class:`~sb3_aacher.common.learning_rates.SeparateLearningRatesMixin`; the GA tunes both) and with the baselines
-exploration of :mod:`sb3_aacher.exploration`.
+:class:`BaselinesDDPG` is that DDPG+HER: AACHER with one actor and one critic, so it has baselines' action penalty,
+clipped target, behaviour policy and separate actor and critic learning rates (the GA tunes both).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from sb3_aacher.common.learning_rates import SeparateLearningRatesMixin
-from sb3_aacher.exploration import RandomEpsDDPG
+from sb3_aacher.aacher import AACHER
 
 #: polyak p of baselines is SB3's tau = 1 - p
 BASELINES_POLYAK = 0.95
@@ -41,6 +38,22 @@ BASELINES_DDPG_HER: dict[str, Any] = {
 BASELINES_NORMALIZE: dict[str, Any] = {"norm_obs": True, "norm_reward": False, "clip_obs": 5.0}
 
 
-class BaselinesDDPG(SeparateLearningRatesMixin, RandomEpsDDPG):
-    """SB3 DDPG with the baselines behaviour policy (``random_eps``, ``noise_eps``) and separate actor and critic
-    learning rates (``actor_learning_rate``, ``critic_learning_rate``): the DDPG+HER that GA+DDPG+HER tunes."""
+class BaselinesDDPG(AACHER):
+    """
+    Baselines' DDPG+HER, the DDPG+HER that GA+DDPG+HER tunes: :class:`~sb3_aacher.AACHER` with one actor and one
+    critic, and baselines' ``action_l2=1.0`` and ``clip_return=True`` as defaults. SB3's own DDPG has neither term;
+    with them left out, DDPG+HER never left the do-nothing floor on FetchPush-v4 in 800,000 env steps, and with them it
+    learns (docs/results/table_3_2.md).
+
+    :param policy: the policy model (``MlpPolicy`` or ``MultiInputPolicy``)
+    :param env: the environment to learn from
+    :param action_l2: weight of the penalty on the squared scaled action in the actor loss
+    :param clip_return: clip the TD target to ``[-1/(1-gamma), 0]``
+    :param kwargs: every other keyword of :class:`~sb3_aacher.AACHER` (``n_actors`` and ``n_critics`` are 1)
+    """
+
+    def __init__(self, policy: Any, env: Any, *, action_l2: float = 1.0, clip_return: bool = True, **kwargs: Any) -> None:
+        for key in ("n_actors", "n_critics"):
+            if kwargs.setdefault(key, 1) != 1:
+                raise ValueError(f"BaselinesDDPG has one actor and one critic, got {key}={kwargs[key]!r}; use AACHER")
+        super().__init__(policy, env, action_l2=action_l2, clip_return=clip_return, **kwargs)

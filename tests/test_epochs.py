@@ -1,10 +1,12 @@
 """Baselines-style epochs on real SB3 models, the "first epoch reaching the target" rule, and BaselinesDDPG."""
 
 import pytest
+import torch as th
 from stable_baselines3 import PPO, HerReplayBuffer
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
+from sb3_aacher import AACHER
 from sb3_aacher.epochs import EpochSchedule, default_n_cycles, first_epoch_reaching, train_epochs
 from sb3_aacher.presets import BASELINES_DDPG_HER, BASELINES_NORMALIZE, BaselinesDDPG
 
@@ -78,6 +80,35 @@ def test_separate_learning_rates_survive_training():
     assert [g["lr"] for g in model.actor.optimizer.param_groups] == [0.003]
     assert [g["lr"] for g in model.critic.optimizer.param_groups] == [0.0004]
     assert model.random_eps == 0.3 and model.action_noise._sigma.tolist() == [0.2] * 4 and model.tau == 0.05
+
+
+def test_baselines_ddpg_is_aacher_with_one_actor_one_critic_and_the_baselines_terms():
+    # Without baselines' action penalty and clipped target (SB3's DDPG has neither) DDPG+HER never learned FetchPush.
+    schedule = EpochSchedule(n_epochs=1, n_cycles=1, n_batches=3, n_test_episodes=1)
+    baselines = ddpg(n_envs=1, batch_size=32)  # each model is built and trained in turn: both reseed the global RNGs
+    train_epochs(baselines, make_vec_env("FetchReach-v4", n_envs=1, seed=1), schedule)
+    env = VecNormalize(make_vec_env("FetchReach-v4", n_envs=1, seed=0), **BASELINES_NORMALIZE)
+    aacher = AACHER("MultiInputPolicy", env, **aacher_keywords())
+    train_epochs(aacher, make_vec_env("FetchReach-v4", n_envs=1, seed=1), schedule)
+    assert (baselines.n_actors, baselines.n_critics, baselines.action_l2, baselines.clip_return) == (1, 1, 1.0, True)
+    for a, b in zip(baselines.policy.state_dict().values(), aacher.policy.state_dict().values(), strict=True):
+        assert th.equal(a, b)
+    with pytest.raises(ValueError, match="BaselinesDDPG has one actor and one critic, got n_critics=2; use AACHER"):
+        ddpg(n_envs=1, n_critics=2)
+
+
+def aacher_keywords():
+    return {
+        **BASELINES_DDPG_HER,
+        "buffer_size": 20_000,
+        "batch_size": 32,
+        "n_actors": 1,
+        "n_critics": 1,
+        "action_l2": 1.0,
+        "clip_return": True,
+        "replay_buffer_class": HerReplayBuffer,
+        "seed": 0,
+    }
 
 
 def test_on_policy_epochs_are_a_number_of_env_steps():

@@ -110,3 +110,19 @@ def test_table_4_1_mpi_batch_scales_the_batch_by_the_workers_and_gets_its_own_ro
     table_4_1.render([record(plain, 0.06), record(mpi, 0.5)], {}, page, "cmd")
     text = page.read_text()
     assert "| A10C10 | 6 | 256 | 0.06 / -40.0" in text and "| A10C10 | 6 | 1536 | 0.50 / -40.0" in text
+
+
+def test_table_3_2_ddpg_her_is_baselines_and_mpi_batch_is_its_own_setting() -> None:
+    import argparse
+
+    args = argparse.Namespace(epochs=40, n_cycles=None, n_batches=None, n_envs=4, raw_goals=False, mpi_batch=False)
+    plain = table_3_2.build_specs("GA+DDPG+HER", "FetchPush-v4", args)
+    mpi = table_3_2.build_specs("GA+DDPG+HER", "FetchPush-v4", argparse.Namespace(**{**vars(args), "mpi_batch": True}))
+    # Baselines' action penalty and clipped target: without them DDPG+HER never learned FetchPush.
+    assert (plain.algo, plain.hyperparams["action_l2"], plain.hyperparams["clip_return"]) == ("baselines_ddpg", 1.0, True)
+    assert (plain.hyperparams["batch_size"], mpi.hyperparams["batch_size"]) == (256, 1024)
+    assert (plain.setting, mpi.setting) == ("GA+DDPG+HER", "GA+DDPG+HER (MPI batch)") and plain.key(0) != mpi.key(0)
+    assert table_3_2.base_setting("DDPG+HER (raw goals) (MPI batch)") == "DDPG+HER"
+    assert table_3_2.epoch_shape(vars(mpi), {}) == "4 x 50 cycles x 40 grad of 1,024"
+    ddpg = table_3_2.build_specs("DDPG", "FetchPush-v4", argparse.Namespace(**{**vars(args), "mpi_batch": True}))
+    assert (ddpg.algo, ddpg.her, ddpg.hyperparams["batch_size"]) == ("ddpg", False, 1024)

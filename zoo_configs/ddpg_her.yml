@@ -1,5 +1,5 @@
 # DDPG+HER with OpenAI baselines' defaults (SPEC section 2; Table 3.1, column DDPG+HER), for the `ddpg_her`
-# algorithm of aacher-zoo (SB3 DDPG + random_eps/noise_eps exploration + separate actor/critic learning rates):
+# algorithm of aacher-zoo (baselines DDPG+HER: AACHER with one actor and one critic, action L2 and clipped target):
 #   aacher-zoo train --algo ddpg_her --env FetchPush-v4 -conf zoo_configs/ddpg_her.yml
 # An epoch is n_cycles x [2 episodes of 50 steps per env (train_freq 100 steps), then 40 gradient steps];
 # n_cycles is 50, and 10 for the reach tasks. n_timesteps below is 50 epochs with one env.
@@ -18,6 +18,8 @@ FetchPush-v4: &ddpg-baselines
   tau: 0.05
   noise_eps: 0.2
   random_eps: 0.3
+  action_l2: 1.0
+  clip_return: true
   learning_starts: 0
   train_freq: [100, step]
   gradient_steps: 40

@@ -15,6 +15,8 @@ FetchPush-v4: &ga-fetch   # column "GA (all envs but Aubo)": gamma 0.928, polyak
   tau: 0.516
   noise_eps: 0.597
   random_eps: 0.1
+  action_l2: 1.0
+  clip_return: true
   learning_starts: 0
   train_freq: [100, step]
   gradient_steps: 40

@@ -4,7 +4,8 @@
 
 Settings (``--settings``):
 
-- ``DDPG+HER``: :class:`sb3_aacher.presets.BaselinesDDPG` + HER with baselines' defaults (``zoo_configs/ddpg_her.yml``)
+- ``DDPG+HER``: :class:`sb3_aacher.presets.BaselinesDDPG` (baselines' DDPG+HER) + HER with baselines' defaults
+  (``zoo_configs/ddpg_her.yml``)
 - ``GA+DDPG+HER``: the same with the GA-found values of Table 3.1 for the env's column (``zoo_configs/ddpg_her_ga.yml``)
 - ``DDPG``: SB3's DDPG without HER (plain replay buffer on the Dict observation, Gaussian noise 0.2, baselines'
   lr/gamma/tau/batch/network)
@@ -51,6 +52,14 @@ SETTINGS = ("DDPG+HER", "GA+DDPG+HER", "DDPG", "PPO", "A2C")
 THRESHOLD = 0.85
 #: suffix of the settings run with ``--raw-goals``
 RAW_GOALS = " (raw goals)"
+#: suffix of the off-policy settings run with ``--mpi-batch``
+MPI_BATCH = " (MPI batch)"
+
+
+def base_setting(setting: str) -> str:
+    """The setting's name without the suffixes of ``--raw-goals`` and ``--mpi-batch``."""
+    return setting.removesuffix(MPI_BATCH).removesuffix(RAW_GOALS)
+
 
 #: Tables 3.2-3.5 (averages of 10 runs): episodes, env steps (per worker), epochs, seconds (rounded); the paper's
 #: PPO and A2C numbers (A2C's are its cap, i.e. never reached) are as printed, its counts are not always consistent
@@ -123,23 +132,27 @@ def build_specs(setting: str, env_id: str, args: argparse.Namespace) -> RunSpec:
         "threshold": THRESHOLD,
         "norm_obs_keys": ("observation",) if args.raw_goals else None,
     }
-    if setting == "DDPG+HER":
-        return RunSpec(algo="baselines_ddpg", hyperparams=zoo_hyperparams("ddpg_her.yml", env_id), **common)
-    if setting == "GA+DDPG+HER":
-        return RunSpec(algo="baselines_ddpg", hyperparams=zoo_hyperparams("ddpg_her_ga.yml", env_id), **common)
+    if setting in ("PPO", "A2C"):
+        return RunSpec(algo=setting.lower(), her=False, **common)
     if setting == "DDPG":
         baselines = zoo_hyperparams("ddpg_her.yml", env_id)
         keep = ("learning_rate", "buffer_size", "batch_size", "gamma", "tau", "learning_starts", "policy_kwargs")
-        hyperparams = {key: baselines[key] for key in keep}
-        return RunSpec(algo="ddpg", hyperparams=hyperparams, her=False, action_noise=0.2, **common)
-    return RunSpec(algo=setting.lower(), her=False, **common)
+        hyperparams, algo, extra = {key: baselines[key] for key in keep}, "ddpg", {"her": False, "action_noise": 0.2}
+    else:
+        config = "ddpg_her.yml" if setting == "DDPG+HER" else "ddpg_her_ga.yml"
+        hyperparams, algo, extra = zoo_hyperparams(config, env_id), "baselines_ddpg", {}
+    if args.mpi_batch:  # one gradient step over every worker's batch, as the authors' MPI gradient averaging
+        hyperparams["batch_size"] *= args.n_envs
+        common["setting"] += MPI_BATCH
+    return RunSpec(algo=algo, hyperparams=hyperparams, **extra, **common)
 
 
 def epoch_shape(spec: dict, metrics: dict) -> str:
     """Workers and what one epoch is: cycles and gradient steps, or (on-policy) the env steps of the first epoch."""
     if spec["algo"] in ("ppo", "a2c"):
         return f"{spec['n_envs']} x {metrics['env_steps'][0]:,} steps"
-    return f"{spec['n_envs']} x {spec['schedule']['n_cycles']} cycles x {spec['schedule']['n_batches']} grad"
+    shape = f"{spec['n_envs']} x {spec['schedule']['n_cycles']} cycles x {spec['schedule']['n_batches']} grad"
+    return shape + f" of {spec['hyperparams']['batch_size']:,}"
 
 
 def summarise(records: list[dict]) -> dict:
@@ -169,9 +182,7 @@ def render(records: list[dict], env_floors: dict[str, dict], page: Path, command
         "Seconds are wall time on this machine with other runs sharing its cores.",
     ]
     for env_id in envs:
-        settings = sorted(
-            (s for s, env in groups if env == env_id), key=lambda s: (SETTINGS.index(s.removesuffix(RAW_GOALS)), s)
-        )
+        settings = sorted((s for s, env in groups if env == env_id), key=lambda s: (SETTINGS.index(base_setting(s)), s))
         rows = []
         for setting in settings:
             members = groups[(setting, env_id)]
@@ -179,7 +190,7 @@ def render(records: list[dict], env_floors: dict[str, dict], page: Path, command
             s = summarise(members)
             cap = spec["schedule"]["n_epochs"]
             status = f"{s['reached']}/{s['runs']}" + ("" if s["reached"] else f" (not reached within {cap} epochs)")
-            paper = paper_row(setting.removesuffix(RAW_GOALS), env_id)
+            paper = paper_row(base_setting(setting), env_id)
             rows.append(
                 [
                     setting,
@@ -244,6 +255,11 @@ def main(argv: Sequence[str] | None = None) -> None:
         "--raw-goals",
         action="store_true",
         help="normalise only 'observation', not the goals (settings get the suffix ' (raw goals)')",
+    )
+    parser.add_argument(
+        "--mpi-batch",
+        action="store_true",
+        help="off-policy batch x --n-envs, as the authors' MPI gradient averaging (settings get the suffix ' (MPI batch)')",
     )
     parser.add_argument("--page", default="docs/results/table_3_2.md", help="results page (default docs/results/table_3_2.md)")
     args = parser.parse_args(argv)

@@ -1,11 +1,11 @@
-"""The ``ddpg_her`` target: GA+DDPG+HER, SB3's DDPG with ``HerReplayBuffer`` and the baselines exploration.
+"""The ``ddpg_her`` target: GA+DDPG+HER, baselines' DDPG+HER (:class:`sb3_aacher.presets.BaselinesDDPG`) with HER.
 
 The six genes of SPEC section 2, in chromosome order, each in [0, 1] with step 0.001:
 ``polyak`` (baselines convention; SB3's ``tau = 1 - polyak``), ``gamma``, ``critic_lr``, ``actor_lr``,
 ``random_eps`` (probability of a uniformly random action) and ``noise_eps`` (std of the Gaussian action noise in the
 scaled action space). Genes left out of a user ``--space`` keep the baselines values
 (:data:`sb3_aacher.presets.BASELINES_DDPG_HER`). The model is :class:`sb3_aacher.presets.BaselinesDDPG`, which keeps
-separate actor and critic learning rates. Unlike baselines and AACHER, SB3's DDPG has no L2 penalty on actions.
+separate actor and critic learning rates and has baselines' L2 penalty on actions and clipped target.
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ def _make(**options: Any) -> DDPGHERFitness:
 
 TARGET = TargetSpec(
     name="ddpg_her",
-    summary="GA+DDPG+HER: SB3 DDPG + HER, fitness 1 / epochs to a success rate of 0.85; needs --env",
+    summary="GA+DDPG+HER: baselines DDPG + HER, fitness 1 / epochs to a success rate of 0.85; needs --env",
     make=_make,
     add_arguments=add_rl_arguments,
     default_space=lambda **options: paper_space(),
