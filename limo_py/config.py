@@ -35,7 +35,7 @@ class LimoConfig:
     :param klt_subpixel_window_px: half side of the window in which each tracked point is re-localised onto its
         corner after every KLT step (``cv2.cornerSubPix``), so that the error of a long track stops adding up; 0 (the
         default) leaves the KLT positions alone. 4, the detector's window, makes a detected corner a fixed point. On
-        the synthetic sequences it halved r_err on some and raised t_err on others (docs/results/limo_synth.md)
+        the synthetic sequences it lowered r_err on some and raised t_err on others (docs/results/limo_synth.md)
     :param klt_subpixel_max_shift_px: a re-localisation that moves a point further than this is ignored
     :param max_forward_backward_px: a track is dropped when tracking back lands further than this from its start
     :param flow_neighbours: neighbours compared in the flow-based outlier rejection

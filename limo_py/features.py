@@ -1,6 +1,6 @@
 """
 Feature detection and tracking (viso2-style): Shi-Tomasi corners with non-maximum suppression and sub-pixel
-refinement, pyramidal KLT tracking with a forward-backward check, sub-pixel re-localisation of the tracked corners,
+refinement, pyramidal KLT tracking with a forward-backward check, optional re-localisation of the tracked corners,
 flow-based outlier rejection against the neighbours' flow, and rejection of features on dynamic semantic classes.
 """
 
