@@ -36,10 +36,10 @@ def test_schedule_validation_and_defaults():
         first_epoch_reaching([1.0], 0.5, 0)
 
 
-def ddpg(n_envs, **kwargs):
+def ddpg(n_envs, algo=BaselinesDDPG, **kwargs):
     env = VecNormalize(make_vec_env("FetchReach-v4", n_envs=n_envs, seed=0), **BASELINES_NORMALIZE)
     hyperparams = {**BASELINES_DDPG_HER, "buffer_size": 20_000, **kwargs}
-    return BaselinesDDPG("MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, seed=0, **hyperparams)
+    return algo("MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, seed=0, **hyperparams)
 
 
 def test_off_policy_epochs_count_steps_over_all_envs_and_test_with_normalised_obs():
@@ -87,28 +87,13 @@ def test_baselines_ddpg_is_aacher_with_one_actor_one_critic_and_the_baselines_te
     schedule = EpochSchedule(n_epochs=1, n_cycles=1, n_batches=3, n_test_episodes=1)
     baselines = ddpg(n_envs=1, batch_size=32)  # each model is built and trained in turn: both reseed the global RNGs
     train_epochs(baselines, make_vec_env("FetchReach-v4", n_envs=1, seed=1), schedule)
-    env = VecNormalize(make_vec_env("FetchReach-v4", n_envs=1, seed=0), **BASELINES_NORMALIZE)
-    aacher = AACHER("MultiInputPolicy", env, **aacher_keywords())
+    aacher = ddpg(n_envs=1, algo=AACHER, batch_size=32, n_actors=1, n_critics=1, action_l2=1.0, clip_return=True)
     train_epochs(aacher, make_vec_env("FetchReach-v4", n_envs=1, seed=1), schedule)
     assert (baselines.n_actors, baselines.n_critics, baselines.action_l2, baselines.clip_return) == (1, 1, 1.0, True)
     for a, b in zip(baselines.policy.state_dict().values(), aacher.policy.state_dict().values(), strict=True):
         assert th.equal(a, b)
     with pytest.raises(ValueError, match="BaselinesDDPG has one actor and one critic, got n_critics=2; use AACHER"):
         ddpg(n_envs=1, n_critics=2)
-
-
-def aacher_keywords():
-    return {
-        **BASELINES_DDPG_HER,
-        "buffer_size": 20_000,
-        "batch_size": 32,
-        "n_actors": 1,
-        "n_critics": 1,
-        "action_l2": 1.0,
-        "clip_return": True,
-        "replay_buffer_class": HerReplayBuffer,
-        "seed": 0,
-    }
 
 
 def test_on_policy_epochs_are_a_number_of_env_steps():
