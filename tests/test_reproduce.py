@@ -58,6 +58,14 @@ def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
         50,
     )
     assert (spec.hyperparams["n_actors"], spec.hyperparams["n_critics"], spec.threshold) == (10, 10, 0.85)
+    ga = beyond.build_spec("AACHER A1C1 GA B1024 UTD0.4", args)  # Table 3.1's Fetch values, from ddpg_her_ga.yml
+    assert (ga.algo, ga.schedule["n_batches"], ga.hyperparams["batch_size"]) == ("aacher", 40, 1024)
+    assert (ga.hyperparams["n_actors"], ga.hyperparams["n_critics"], ga.hyperparams["gamma"], ga.hyperparams["tau"]) == (
+        1,
+        1,
+        0.928,
+        0.516,
+    )
     tqc = beyond.build_spec("TQC+HER (rl-zoo)", args)
     assert (tqc.algo, tqc.normalize, tqc.schedule["n_batches"]) == ("tqc", False, 100)
     assert tqc.hyperparams["policy_kwargs"] == {"net_arch": [512, 512, 512], "n_critics": 2}

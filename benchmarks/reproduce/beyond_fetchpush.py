@@ -60,11 +60,16 @@ RL_ZOO_FETCH = {
     "policy_kwargs": {"net_arch": [512, 512, 512]},
 }
 
-#: AACHER candidates: (changes to zoo_configs/aacher.yml's FetchPush entry, update-to-data ratio)
-CANDIDATES: dict[str, tuple[dict, float]] = {
-    "AACHER A2C5 UTD1": ({"n_actors": 2, "n_critics": 5}, 1.0),
-    "AACHER A1C5 UTD1 LN": ({"n_actors": 1, "n_critics": 5, "policy_kwargs": {"layer_norm": True}}, 1.0),
-    "AACHER A10C10 UTD0.15": ({}, 0.15),  # the paper's schedule: 15 gradient steps per 100 env steps
+#: AACHER candidates: (zoo_configs file whose FetchPush entry is the base, changes to it, update-to-data ratio).
+#: ``ddpg_her_ga.yml`` is baselines' DDPG+HER with Table 3.1's GA values; with one actor and one critic, AACHER is it.
+CANDIDATES: dict[str, tuple[str, dict, float]] = {
+    "AACHER A2C5 UTD1": ("aacher.yml", {"n_actors": 2, "n_critics": 5}, 1.0),
+    "AACHER A1C5 UTD1 LN": ("aacher.yml", {"n_actors": 1, "n_critics": 5, "policy_kwargs": {"layer_norm": True}}, 1.0),
+    "AACHER A10C10 UTD0.15": ("aacher.yml", {}, 0.15),  # the paper's schedule: 15 gradient steps per 100 env steps
+    # The GA values with the batch of the authors' 4 MPI workers (4 x 256), and 4x their gradient steps per env step
+    "AACHER A1C1 GA B1024 UTD0.4": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1, "batch_size": 1024}, 0.4),
+    "AACHER A1C1 GA B1024 UTD1": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1, "batch_size": 1024}, 1.0),
+    "AACHER A1C1 GA B256 UTD1": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1}, 1.0),
 }
 REFERENCES = ("DDPG+HER (rl-zoo)", "TQC+HER (rl-zoo)")
 SETTINGS = (*CANDIDATES, *REFERENCES)
@@ -81,8 +86,8 @@ def build_spec(setting: str, args: argparse.Namespace) -> RunSpec:
     }
     common = {"setting": setting, "env_id": ENV_ID, "threshold": THRESHOLD, "final_test_episodes": args.final_episodes}
     if setting in CANDIDATES:
-        changes, utd = CANDIDATES[setting]
-        hyperparams = {**zoo_hyperparams("aacher.yml", ENV_ID), **changes}
+        config_file, changes, utd = CANDIDATES[setting]
+        hyperparams = {**zoo_hyperparams(config_file, ENV_ID), **changes}
         schedule["n_batches"] = round(utd * STEPS_PER_CYCLE)
         return RunSpec(algo="aacher", schedule=schedule, hyperparams=hyperparams, **common)
     schedule["n_batches"] = STEPS_PER_CYCLE
