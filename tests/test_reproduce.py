@@ -90,6 +90,8 @@ def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
     assert record["metrics"]["final"]["episodes"] == 3
     page = (tmp_path / "page.md").read_text()
     assert "| AACHER A2C5 UTD1 | 1 |" in page and "Do-nothing floor on FetchPush-v4" in page
+    best, final = max(record["metrics"]["success"]), record["metrics"]["final"]["success"]
+    assert f"| {best:.2f} | {final:.2f} |" in page  # the best test and the final success, side by side
     assert main_guard(beyond.main, [*argv[:-2], "--page", str(tmp_path / "p.md"), "--epoch-steps", "150"]) == 2
     assert main_guard(beyond.main, ["--settings", "SAC", "--out", str(tmp_path)]) == 2
 

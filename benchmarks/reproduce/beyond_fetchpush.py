@@ -70,6 +70,8 @@ CANDIDATES: dict[str, tuple[str, dict, float]] = {
     "AACHER A1C1 GA B1024 UTD0.4": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1, "batch_size": 1024}, 0.4),
     "AACHER A1C1 GA B1024 UTD1": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1, "batch_size": 1024}, 1.0),
     "AACHER A1C1 GA B256 UTD1": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1}, 1.0),
+    "AACHER A1C1 GA B2048 UTD0.4": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1, "batch_size": 2048}, 0.4),
+    "AACHER A1C1 GA B4096 UTD0.4": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1, "batch_size": 4096}, 0.4),
 }
 REFERENCES = ("DDPG+HER (rl-zoo)", "TQC+HER (rl-zoo)")
 SETTINGS = (*CANDIDATES, *REFERENCES)
@@ -116,12 +118,11 @@ def render(records: list[dict], floor: dict, page: Path, command: str, max_steps
         finals = [r["metrics"].get("final", {}).get("success") for r in runs]
         final_text = ", ".join(f"{f:.2f}" for f in finals if f is not None) or "-"
         per_seed = ", ".join(f"{s:,}" if s is not None else "not reached" for s in steps)
+        best = ", ".join(f"{max(r['metrics']['success']):.2f}" for r in runs)
         hours = np.mean([r["wall_time"] for r in runs]) / 3600.0
-        rows.append([setting, len(runs), median_text, per_seed, final_text, f"{hours:.2f}"])
-    table = markdown_table(
-        ["setting", "seeds", "median env steps to 0.85", "per seed", f"final success ({final_episodes} ep.)", "hours per run"],
-        rows,
-    )
+        rows.append([setting, len(runs), median_text, per_seed, best, final_text, f"{hours:.2f}"])
+    headers = ["setting", "seeds", "median env steps to 0.85", "per seed", "best test success"]
+    table = markdown_table([*headers, f"final success ({final_episodes} ep.)", "hours per run"], rows)
     image = page.parent / "img" / "beyond_fetchpush.png"
     plot_curves(
         {setting: runs for (setting,), runs in groups.items()},
