@@ -7,7 +7,8 @@ episodes; a run stops at its first test with success >= 0.85 (that test's env-st
 ``--max-steps``. Env steps count every env. Settings (``--settings``):
 
 - ``AACHER ...``: :class:`sb3_aacher.AACHER` candidates (``CANDIDATES``): the paper's setup (``zoo_configs/aacher.yml``)
-  with the ensemble size, update-to-data ratio (gradient steps per env step), layer norm and bounded targets changed
+  or, for ``AACHER A1C1 GA ...``, baselines' DDPG+HER with Table 3.1's GA values (``ddpg_her_ga.yml``), with the
+  ensemble size, update-to-data ratio (gradient steps per env step), batch and layer norm changed
 - ``DDPG+HER (rl-zoo)``: SB3 DDPG + HER with rl-zoo3's FetchPush hyperparameters (``tqc.yml``: rl-zoo3 has no DDPG
   entry for Fetch) and its usual Gaussian noise 0.1
 - ``TQC+HER (rl-zoo)``: sb3-contrib TQC + HER with rl-zoo3's FetchPush hyperparameters, unnormalised as there
@@ -66,7 +67,7 @@ CANDIDATES: dict[str, tuple[str, dict, float]] = {
     "AACHER A2C5 UTD1": ("aacher.yml", {"n_actors": 2, "n_critics": 5}, 1.0),
     "AACHER A1C5 UTD1 LN": ("aacher.yml", {"n_actors": 1, "n_critics": 5, "policy_kwargs": {"layer_norm": True}}, 1.0),
     "AACHER A10C10 UTD0.15": ("aacher.yml", {}, 0.15),  # the paper's schedule: 15 gradient steps per 100 env steps
-    # The GA values with the batch of the authors' 4 MPI workers (4 x 256), and 4x their gradient steps per env step
+    # Table 3.1's GA values; B1024 is the batch of the authors' 4 MPI workers (4 x 256)
     "AACHER A1C1 GA B1024 UTD0.4": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1, "batch_size": 1024}, 0.4),
     "AACHER A1C1 GA B1024 UTD1": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1, "batch_size": 1024}, 1.0),
     "AACHER A1C1 GA B256 UTD1": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1}, 1.0),
