@@ -61,18 +61,20 @@ RL_ZOO_FETCH = {
     "policy_kwargs": {"net_arch": [512, 512, 512]},
 }
 
-#: AACHER candidates: (zoo_configs file whose FetchPush entry is the base, changes to it, update-to-data ratio).
-#: ``ddpg_her_ga.yml`` is baselines' DDPG+HER with Table 3.1's GA values; with one actor and one critic, AACHER is it.
+#: one actor and one critic: with ``ddpg_her_ga.yml``'s terms, AACHER is baselines' DDPG+HER with Table 3.1's GA values
+A1C1 = {"n_actors": 1, "n_critics": 1}
+
+#: AACHER candidates: (zoo_configs file whose FetchPush entry is the base, changes to it, update-to-data ratio)
 CANDIDATES: dict[str, tuple[str, dict, float]] = {
     "AACHER A2C5 UTD1": ("aacher.yml", {"n_actors": 2, "n_critics": 5}, 1.0),
     "AACHER A1C5 UTD1 LN": ("aacher.yml", {"n_actors": 1, "n_critics": 5, "policy_kwargs": {"layer_norm": True}}, 1.0),
     "AACHER A10C10 UTD0.15": ("aacher.yml", {}, 0.15),  # the paper's schedule: 15 gradient steps per 100 env steps
     # Table 3.1's GA values; B1024 is the batch of the authors' 4 MPI workers (4 x 256)
-    "AACHER A1C1 GA B1024 UTD0.4": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1, "batch_size": 1024}, 0.4),
-    "AACHER A1C1 GA B1024 UTD1": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1, "batch_size": 1024}, 1.0),
-    "AACHER A1C1 GA B256 UTD1": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1}, 1.0),
-    "AACHER A1C1 GA B2048 UTD0.4": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1, "batch_size": 2048}, 0.4),
-    "AACHER A1C1 GA B4096 UTD0.4": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 1, "batch_size": 4096}, 0.4),
+    "AACHER A1C1 GA B1024 UTD0.4": ("ddpg_her_ga.yml", {**A1C1, "batch_size": 1024}, 0.4),
+    "AACHER A1C1 GA B1024 UTD1": ("ddpg_her_ga.yml", {**A1C1, "batch_size": 1024}, 1.0),
+    "AACHER A1C1 GA B256 UTD1": ("ddpg_her_ga.yml", A1C1, 1.0),
+    "AACHER A1C1 GA B2048 UTD0.4": ("ddpg_her_ga.yml", {**A1C1, "batch_size": 2048}, 0.4),
+    "AACHER A1C1 GA B4096 UTD0.4": ("ddpg_her_ga.yml", {**A1C1, "batch_size": 4096}, 0.4),
 }
 REFERENCES = ("DDPG+HER (rl-zoo)", "TQC+HER (rl-zoo)")
 SETTINGS = (*CANDIDATES, *REFERENCES)
