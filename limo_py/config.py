@@ -75,6 +75,9 @@ class LimoConfig:
     :param ground_min_inlier_fraction: a feature is on the ground when at least this fraction of its box
         points are ground inliers (or its label is a ground label)
     :param ground_max_depth_m: ground depths beyond this are rejected
+    :param ground_local_height: intersect each ground feature's ray with the plane moved to the median height of the
+        ground points in its depth box (when it has at least ``min_foreground_points``); False uses the frame's
+        plane for every feature
 
     Frame-to-frame motion (eq. 2.1-2.4):
 
@@ -149,6 +152,7 @@ class LimoConfig:
     ground_ransac_iterations: int = 600
     ground_min_inlier_fraction: float = 0.6
     ground_max_depth_m: float = 30.0
+    ground_local_height: bool = True
 
     motion_reprojection_cauchy_px: float = 1.6
     motion_epipolar_cauchy_px: float = 1.0

@@ -101,6 +101,24 @@ class FeatureDepths:
     on_ground: np.ndarray
 
 
+def _local_ground_height(plane: GroundPlane, points: np.ndarray, ground: np.ndarray, config: LimoConfig) -> np.ndarray:
+    """
+    The height of the ground around each feature above the frame's plane: the median signed distance of the ground
+    points in its box (0 where it has fewer than ``min_foreground_points`` or ``ground_local_height`` is off).
+    One plane for the whole frame puts grass a few centimetres below the road, and a ray at a grazing angle turns
+    that into a depth error of percents (about 2 % on the synthetic verges, 3 cm low, at 10-30 m).
+
+    :param points: (N, B, 3) the lidar points of each feature's box
+    :param ground: (N, B) those that are ground inliers
+    """
+    height = np.zeros(len(points))
+    rows = np.flatnonzero(ground.sum(axis=1) >= config.min_foreground_points) if config.ground_local_height else []
+    if len(rows):
+        distance = np.where(ground[rows], plane.distance(points[rows].reshape(-1, 3)).reshape(len(rows), -1), np.nan)
+        height[rows] = np.nanmedian(distance, axis=1)
+    return height
+
+
 def estimate_depths(
     features: np.ndarray,
     lidar: LidarImage,
@@ -149,7 +167,8 @@ def estimate_depths(
         is_ground = ground_fraction >= config.ground_min_inlier_fraction
         if feature_labels is not None:
             is_ground |= np.isin(feature_labels, config.ground_labels)
-        ground_depth = ground_plane.ray_depth(rays)
+        height = _local_ground_height(ground_plane, points, present & lidar.ground[safe], config)
+        ground_depth = ground_plane.ray_depth(rays, height)
         ok = is_ground & (ground_depth >= config.min_depth_m) & (ground_depth <= config.ground_max_depth_m)
         depth[ok] = ground_depth[ok]
         on_ground = is_ground

@@ -33,14 +33,16 @@ class GroundPlane:
         """
         return points @ self.normal + self.offset
 
-    def ray_depth(self, rays: np.ndarray) -> np.ndarray:
+    def ray_depth(self, rays: np.ndarray, shift: np.ndarray | float = 0.0) -> np.ndarray:
         """
         :param rays: (N, 3) camera rays with z = 1
-        :return: (N,) depth (camera z) where each ray meets the plane; NaN for rays not hitting it ahead
+        :param shift: (N,) or scalar height of the ground under each ray above this plane (m)
+        :return: (N,) depth (camera z) where each ray meets the plane raised by ``shift``; NaN for rays not hitting
+            it ahead
         """
         denominator = rays @ self.normal
         with np.errstate(divide="ignore", invalid="ignore"):
-            depth = -self.offset / denominator
+            depth = (shift - self.offset) / denominator
         return np.where((denominator < -1e-6) & (depth > 0), depth, np.nan)
 
 

@@ -88,11 +88,28 @@ def test_ransac_ground_plane_and_ground_feature_depth():
         features,
         lidar,
         K,
-        LimoConfig(),
+        LimoConfig(ground_local_height=False),
         ground_plane=GroundPlane(normal=np.array([0, -1.0, 0]), offset=1.65),
         feature_labels=np.array([labels.ROAD]),
     )
     assert depths.on_ground[0] and depths.depth[0] == pytest.approx(10.0, rel=1e-9)
+
+
+def test_ground_depth_follows_the_local_ground_height():
+    # The road (left) is the frame's plane, 1.65 m below the camera; the verge (right) lies 3 cm lower.
+    road, verge = (_plane_cloud(np.array([0.0, 1.0, 0.0]), height) for height in (1.65, 1.68))
+    points = np.concatenate([road[road[:, 0] < 0], verge[verge[:, 0] >= 0]])
+    lidar = index_lidar(points, K, SIZE, np.ones(len(points), bool))
+    features = np.array([[200.0, 120.0 + 500.0 * 1.65 / 10.0], [450.0, 120.0 + 500.0 * 1.68 / 10.0]])
+    plane = GroundPlane(normal=np.array([0, -1.0, 0]), offset=1.65)
+    feature_labels = np.array([labels.ROAD, labels.TERRAIN])
+    local = estimate_depths(features, lidar, K, LimoConfig(), ground_plane=plane, feature_labels=feature_labels)
+    np.testing.assert_allclose(local.depth, [10.0, 10.0], rtol=1e-9)
+    # One plane for the frame puts the verge feature 1.8 % too near.
+    single = estimate_depths(
+        features, lidar, K, LimoConfig(ground_local_height=False), ground_plane=plane, feature_labels=feature_labels
+    )
+    np.testing.assert_allclose(single.depth, [10.0, 10.0 * 1.65 / 1.68], rtol=1e-9)
 
 
 def test_lidar_projection_keeps_points_in_view():
