@@ -75,6 +75,7 @@ CANDIDATES: dict[str, tuple[str, dict, float]] = {
     "AACHER A1C1 GA B256 UTD1": ("ddpg_her_ga.yml", A1C1, 1.0),
     "AACHER A1C1 GA B2048 UTD0.4": ("ddpg_her_ga.yml", {**A1C1, "batch_size": 2048}, 0.4),
     "AACHER A1C1 GA B4096 UTD0.4": ("ddpg_her_ga.yml", {**A1C1, "batch_size": 4096}, 0.4),
+    "AACHER A1C1 GA B4096 UTD0.2": ("ddpg_her_ga.yml", {**A1C1, "batch_size": 4096}, 0.2),  # B2048 UTD0.4's samples
 }
 REFERENCES = ("DDPG+HER (rl-zoo)", "TQC+HER (rl-zoo)")
 SETTINGS = (*CANDIDATES, *REFERENCES)

@@ -360,7 +360,8 @@ def plot_curves(
         if not records:
             continue
         steps, values = curves(records, metric)
-        line = ax.plot(steps, values.mean(axis=0), label=f"{setting} ({len(records)} seeds)")[0]
+        seeds = f"{len(records)} seed{'s' if len(records) > 1 else ''}"
+        line = ax.plot(steps, values.mean(axis=0), label=f"{setting} ({seeds})")[0]
         ax.fill_between(steps, values.min(axis=0), values.max(axis=0), color=line.get_color(), alpha=0.2)
     if floor is not None:
         ax.axhline(floor, color="grey", linestyle="--", linewidth=1, label="zero-action floor")
@@ -371,11 +372,11 @@ def plot_curves(
     else:
         ax.set_ylabel(f"test episode {metric}")
     ax.set_title(title + ("\n(runs stop at the target and hold their last value)" if hold_note else ""), fontsize=10)
-    ax.legend(fontsize=8, loc="lower right")
+    # Below the axes: inside, any corner covers some setting's late curve.
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
