@@ -110,7 +110,8 @@ class LimoConfig:
     :param ba_depth_cauchy_m: Cauchy scale of the depth cost
     :param ba_scale_weight: w0, weight of the scale cost (eq. 2.6)
     :param ba_reprojection_weight: w1, weight of the reprojection cost
-    :param ba_depth_weight: w2, weight of the depth cost
+    :param ba_depth_weight: w2, weight of the depth cost. It sets the scale's balance: on the synthetic streets 100
+        makes the path 0.4 % too long and 10 about right, but 10 fails a highway sequence (docs/results/limo_synth.md)
     :param ba_max_iterations: iterations of each of the two solves (function evaluations for the scipy solver)
     :param ba_solver: ``schur`` (Schur-complement Levenberg-Marquardt) or ``scipy`` (least_squares, trf + lsmr)
     :param bundle_adjustment: run the keyframe bundle adjustment (False gives frame-to-frame odometry only)
