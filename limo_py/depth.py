@@ -101,22 +101,17 @@ class FeatureDepths:
     on_ground: np.ndarray
 
 
-def _local_ground_height(plane: GroundPlane, points: np.ndarray, ground: np.ndarray, config: LimoConfig) -> np.ndarray:
+def _median_height(plane: GroundPlane, points: np.ndarray, ground: np.ndarray) -> np.ndarray:
     """
     The height of the ground around each feature above the frame's plane: the median signed distance of the ground
-    points in its box (0 where it has fewer than ``min_foreground_points`` or ``ground_local_height`` is off).
-    One plane for the whole frame puts grass a few centimetres below the road, and a ray at a grazing angle turns
-    that into a depth error of percents (about 2 % on the synthetic verges, 3 cm low, at 10-30 m).
+    points in its box. One plane for the whole frame puts grass a few centimetres below the road, and a ray at a
+    grazing angle turns that into a depth error of percents (about 2 % on the synthetic verges, 3 cm low, at 10-30 m).
 
     :param points: (N, B, 3) the lidar points of each feature's box
-    :param ground: (N, B) those that are ground inliers
+    :param ground: (N, B) those that are ground inliers (at least one per row)
     """
-    height = np.zeros(len(points))
-    rows = np.flatnonzero(ground.sum(axis=1) >= config.min_foreground_points) if config.ground_local_height else []
-    if len(rows):
-        distance = np.where(ground[rows], plane.distance(points[rows].reshape(-1, 3)).reshape(len(rows), -1), np.nan)
-        height[rows] = np.nanmedian(distance, axis=1)
-    return height
+    distance = plane.distance(points.reshape(-1, 3)).reshape(ground.shape)
+    return np.nanmedian(np.where(ground, distance, np.nan), axis=1)
 
 
 def estimate_depths(
@@ -163,11 +158,16 @@ def estimate_depths(
     # Ground features: a ground label, or mostly ground-inlier points in the box.
     count = present.sum(axis=1)
     if ground_plane is not None:
-        ground_fraction = np.where(count > 0, (present & lidar.ground[safe]).sum(axis=1) / np.maximum(count, 1), 0.0)
+        ground_in_box = present & lidar.ground[safe]
+        ground_count = ground_in_box.sum(axis=1)
+        ground_fraction = np.where(count > 0, ground_count / np.maximum(count, 1), 0.0)
         is_ground = ground_fraction >= config.ground_min_inlier_fraction
         if feature_labels is not None:
             is_ground |= np.isin(feature_labels, config.ground_labels)
-        height = _local_ground_height(ground_plane, points, present & lidar.ground[safe], config)
+        height = np.zeros(n)
+        if config.ground_local_height:
+            shifted = is_ground & (ground_count >= config.min_foreground_points)
+            height[shifted] = _median_height(ground_plane, points[shifted], ground_in_box[shifted])
         ground_depth = ground_plane.ray_depth(rays, height)
         ok = is_ground & (ground_depth >= config.min_depth_m) & (ground_depth <= config.ground_max_depth_m)
         depth[ok] = ground_depth[ok]

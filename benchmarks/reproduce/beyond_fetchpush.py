@@ -126,7 +126,8 @@ def render(records: list[dict], floor: dict, page: Path, command: str, max_steps
         hours = np.mean([r["wall_time"] for r in runs]) / 3600.0
         rows.append([setting, len(runs), median_text, per_seed, best, final_text, f"{hours:.2f}"])
     headers = ["setting", "seeds", "median env steps to 0.85", "per seed", "best test success"]
-    table = markdown_table([*headers, f"final success ({final_episodes} ep.)", "hours per run"], rows)
+    headers += [f"final success ({final_episodes} ep.)", "hours per run"]
+    table = markdown_table(headers, rows)
     image = page.parent / "img" / "beyond_fetchpush.png"
     plot_curves(
         {setting: runs for (setting,), runs in groups.items()},
