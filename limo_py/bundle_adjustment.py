@@ -60,6 +60,11 @@ class _Problem:
         depths = landmarks.obs_depths[keep]
         self.has_depth = np.isfinite(depths)
         self.depth = depths[self.has_depth]
+        # The depth cost depth - m . X: m is the plane's scaled normal (distance to the plane along the ray) or the
+        # camera's z axis (the depth at the tracked pixel, which moves with every bit of tracker drift).
+        normals = landmarks.obs_plane_normals[keep][self.has_depth]
+        on_plane = np.all(np.isfinite(normals), axis=1, keepdims=True) & config.ba_depth_to_plane
+        self.depth_normal = np.where(on_plane, normals, np.array([0.0, 0.0, 1.0]))
         weights = landmarks.weights[self.lm]
         n_obs, n_depth = len(self.kf), int(self.has_depth.sum())
         # Scale term between the last two poses, with s its value before optimisation (eq. 2.6).
@@ -94,7 +99,7 @@ class _Problem:
             [self.k[0, 0] * camera[:, 0] / z + self.k[0, 2], self.k[1, 1] * camera[:, 1] / z + self.k[1, 2]], axis=1
         )
         reprojection = (projected - self.uv).ravel()
-        depth = self.depth - camera[self.has_depth, 2]
+        depth = self.depth - np.einsum("ni,ni->n", self.depth_normal, camera[self.has_depth])
         scale = np.linalg.norm(_relative_translation(poses[-2], poses[-1])) - self.scale_target
         return np.concatenate([reprojection, depth, [scale]])
 
@@ -136,12 +141,10 @@ class _Problem:
         left[1:] = _left_jacobians(rotvecs)
         d_rot = -np.einsum("nij,njk->nik", _skews(rotated), left[self.kf])
         d_pose = np.concatenate([d_rot, np.tile(np.eye(3), (n_obs, 1, 1))], axis=2)  # (O, 3, 6)
-        pose_block = np.concatenate(
-            [np.einsum("nij,njk->nik", d_proj, d_pose).reshape(-1, 6), -d_pose[self.has_depth, 2, :]], axis=0
-        )
-        landmark_block = np.concatenate(
-            [np.einsum("nij,njk->nik", d_proj, rotation).reshape(-1, 3), -rotation[self.has_depth, 2, :]], axis=0
-        )
+        d_depth_pose = -np.einsum("ni,nij->nj", self.depth_normal, d_pose[self.has_depth])
+        d_depth_landmark = -np.einsum("ni,nij->nj", self.depth_normal, rotation[self.has_depth])
+        pose_block = np.concatenate([np.einsum("nij,njk->nik", d_proj, d_pose).reshape(-1, 6), d_depth_pose], axis=0)
+        landmark_block = np.concatenate([np.einsum("nij,njk->nik", d_proj, rotation).reshape(-1, 3), d_depth_landmark], axis=0)
         row_pose = np.concatenate([np.repeat(self.kf - 1, 2), self.kf[self.has_depth] - 1])
         row_landmark = np.concatenate([np.repeat(self.lm, 2), self.lm[self.has_depth]])
         first_col = 6 * max(self.n_free - 2, 0)

@@ -110,8 +110,12 @@ class LimoConfig:
     :param ba_depth_cauchy_m: Cauchy scale of the depth cost
     :param ba_scale_weight: w0, weight of the scale cost (eq. 2.6)
     :param ba_reprojection_weight: w1, weight of the reprojection cost
-    :param ba_depth_weight: w2, weight of the depth cost. It sets the scale's balance: on the synthetic streets 100
-        makes the path 0.4 % too long and 10 about right, but 10 fails a highway sequence (docs/results/limo_synth.md)
+    :param ba_depth_weight: w2, weight of the depth cost. With the depth measured to the plane, 30 / 100 / 300 give
+        about the same error on the development sequences; along the ray it set the streets' scale (100 made their
+        paths 0.4 % too long, docs/results/limo_synth.md)
+    :param ba_depth_to_plane: the depth cost measures a landmark's distance, along its ray, from the plane its depth
+        came from (the local plane or the ground). Drift of the tracked pixel along the surface then leaves the cost
+        unchanged. False compares the landmark's camera z with the depth at the tracked pixel (eq. 2.5)
     :param ba_max_iterations: iterations of each of the two solves (function evaluations for the scipy solver)
     :param ba_solver: ``schur`` (Schur-complement Levenberg-Marquardt) or ``scipy`` (least_squares, trf + lsmr)
     :param bundle_adjustment: run the keyframe bundle adjustment (False gives frame-to-frame odometry only)
@@ -178,6 +182,7 @@ class LimoConfig:
     ba_scale_weight: float = 100.0
     ba_reprojection_weight: float = 1.0
     ba_depth_weight: float = 100.0
+    ba_depth_to_plane: bool = True
     ba_max_iterations: int = 15
     ba_solver: str = "schur"
     bundle_adjustment: bool = True

@@ -95,10 +95,15 @@ class FeatureDepths:
     """
     :param depth: (N,) depth (camera z) per feature, NaN where none was accepted
     :param on_ground: (N,) whether the depth came from the ground plane
+    :param plane_normal: (N, 3) normal of the plane the depth came from, scaled so that its dot product with the
+        feature's ray (z = 1) is 1; NaN where there is no depth. Then ``depth - plane_normal . X`` is the distance of
+        a camera-frame point X from that plane, measured along the ray: zero anywhere on the plane, and the depth
+        error for a point on the ray.
     """
 
     depth: np.ndarray
     on_ground: np.ndarray
+    plane_normal: np.ndarray
 
 
 def _median_height(plane: GroundPlane, points: np.ndarray, ground: np.ndarray) -> np.ndarray:
@@ -135,8 +140,9 @@ def estimate_depths(
     n = len(features)
     depth = np.full(n, np.nan)
     on_ground = np.zeros(n, dtype=bool)
+    plane_normal = np.full((n, 3), np.nan)
     if n == 0:
-        return FeatureDepths(depth=depth, on_ground=on_ground)
+        return FeatureDepths(depth=depth, on_ground=on_ground, plane_normal=plane_normal)
     height, width = lidar.index.shape
     k_inv = np.linalg.inv(camera_matrix)
     rays = np.c_[features, np.ones(n)] @ k_inv.T
@@ -171,10 +177,11 @@ def estimate_depths(
         ground_depth = ground_plane.ray_depth(rays, height)
         ok = is_ground & (ground_depth >= config.min_depth_m) & (ground_depth <= config.ground_max_depth_m)
         depth[ok] = ground_depth[ok]
+        plane_normal[ok] = ground_plane.normal / (rays[ok] @ ground_plane.normal)[:, None]
         on_ground = is_ground
     local = ~on_ground & (count >= config.min_foreground_points)
     if not local.any():
-        return FeatureDepths(depth=depth, on_ground=on_ground)
+        return FeatureDepths(depth=depth, on_ground=on_ground, plane_normal=plane_normal)
 
     rows = np.nonzero(local)[0]
     z_local, points_local = z[rows], points[rows]
@@ -198,7 +205,7 @@ def estimate_depths(
     chosen = np.take_along_axis(points_local, order[:, :, None], axis=1)
     chosen_valid = np.take_along_axis(foreground, order, axis=1)
     if chosen.shape[1] < 3:
-        return FeatureDepths(depth=depth, on_ground=on_ground)
+        return FeatureDepths(depth=depth, on_ground=on_ground, plane_normal=plane_normal)
 
     # Largest triangle among the chosen points.
     triplets = _triplets(chosen.shape[1])
@@ -234,4 +241,5 @@ def estimate_depths(
         & (plane_depth <= np.minimum(config.max_depth_m, fg_max + margin))
     )
     depth[rows[accept]] = plane_depth[accept]
-    return FeatureDepths(depth=depth, on_ground=on_ground)
+    plane_normal[rows[accept]] = normal[accept] / normal_dot_ray[accept, None]
+    return FeatureDepths(depth=depth, on_ground=on_ground, plane_normal=plane_normal)

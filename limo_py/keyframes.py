@@ -21,6 +21,8 @@ class Keyframe:
     :param points: (N, 2) their pixels
     :param depths: (N,) their lidar depths (NaN where none)
     :param labels: (N,) semantic labels under them (-1 when unknown)
+    :param plane_normals: (N, 3) scaled normals of the planes the depths came from (see
+        :class:`limo_py.depth.FeatureDepths`); None measures every depth along the camera's z axis
     """
 
     frame: int
@@ -28,6 +30,7 @@ class Keyframe:
     points: np.ndarray
     depths: np.ndarray
     labels: np.ndarray
+    plane_normals: np.ndarray | None = None
 
 
 class KeyframeSelector:

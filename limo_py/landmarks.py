@@ -32,6 +32,8 @@ class LandmarkSet:
     :param obs_landmark: (O,) landmark index of each observation
     :param obs_points: (O, 2) observed pixels
     :param obs_depths: (O,) lidar depths (NaN where none)
+    :param obs_plane_normals: (O, 3) scaled normals of the planes the depths came from (NaN where no depth): the
+        bundle adjustment's depth cost can measure a landmark against its plane rather than along its pixel's ray
     """
 
     ids: np.ndarray
@@ -42,6 +44,14 @@ class LandmarkSet:
     obs_landmark: np.ndarray
     obs_points: np.ndarray
     obs_depths: np.ndarray
+    obs_plane_normals: np.ndarray
+
+
+def _plane_normals(keyframe: Keyframe) -> np.ndarray:
+    """A keyframe's scaled plane normals; without them each depth is measured along the camera's z axis."""
+    if keyframe.plane_normals is not None:
+        return keyframe.plane_normals
+    return np.where(np.isfinite(keyframe.depths)[:, None], np.array([0.0, 0.0, 1.0]), np.nan)
 
 
 def _back_project(point: np.ndarray, depth: np.ndarray, k_inv: np.ndarray, pose_cw: np.ndarray) -> np.ndarray:
@@ -93,6 +103,7 @@ def select_landmarks(
     obs_pt = np.concatenate([kf.points for kf in keyframes])
     obs_depth = np.concatenate([kf.depths for kf in keyframes])
     obs_label = np.concatenate([kf.labels for kf in keyframes])
+    obs_normal = np.concatenate([_plane_normals(kf) for kf in keyframes])
     ids, inverse, counts = np.unique(obs_id, return_inverse=True, return_counts=True)
     empty = LandmarkSet(
         ids=np.zeros(0, np.int64),
@@ -103,6 +114,7 @@ def select_landmarks(
         obs_landmark=np.zeros(0, np.int64),
         obs_points=np.zeros((0, 2)),
         obs_depths=np.zeros(0),
+        obs_plane_normals=np.zeros((0, 3)),
     )
     candidate = counts >= config.min_landmark_observations
     if not candidate.any():
@@ -165,4 +177,5 @@ def select_landmarks(
         obs_landmark=remap[inverse[obs_keep]],
         obs_points=obs_pt[obs_keep],
         obs_depths=obs_depth[obs_keep],
+        obs_plane_normals=obs_normal[obs_keep],
     )

@@ -111,14 +111,15 @@ class LimoOdometry:
         )
         plane, ground_mask = fitted if fitted is not None else (None, np.zeros(len(cloud), dtype=bool))
         lidar = index_lidar(cloud, self.camera_matrix, self.image_size, ground_mask)
-        depths = estimate_depths(
+        feature_depths = estimate_depths(
             features.points,
             lidar,
             self.camera_matrix,
             c,
             ground_plane=plane,
             feature_labels=features.labels if label_image is not None else None,
-        ).depth
+        )
+        depths = feature_depths.depth
 
         if label_image is not None and c.moving_object_window_px > 0:
             objects = object_map(label_image, c.dynamic_labels)
@@ -146,6 +147,7 @@ class LimoOdometry:
                 points=features.points[static],
                 depths=depths[static],
                 labels=features.labels[static],
+                plane_normals=feature_depths.plane_normal[static],
             )
             pose = self._add_keyframe(keyframe, pose)
             reference = frame

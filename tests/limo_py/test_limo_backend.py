@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from limo_py import labels
-from limo_py.bundle_adjustment import bundle_adjust, reprojection_errors
+from limo_py.bundle_adjustment import _Problem, bundle_adjust, reprojection_errors
 from limo_py.config import LimoConfig
 from limo_py.keyframes import Keyframe, KeyframeSelector
 from limo_py.landmarks import select_landmarks
@@ -99,6 +99,75 @@ def test_depth_cost_fixes_the_scale():
     landmarks = select_landmarks(keyframes, start, K, config, {})
     result = bundle_adjust(start, landmarks, K, config)
     assert _pose_errors(result.poses_cw, truth)[0] < 0.02
+
+
+def _drifting_ground(drift_px: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, list[Keyframe]]:
+    """200 road landmarks 1.65 m below the first camera and 100 wall landmarks. The tracked road pixels slide outward
+    by ``drift_px`` more at each keyframe, and their depths come from the ground plane at the drifted pixel, as
+    the pipeline's are; the walls' depths are measured along z."""
+    truth = _trajectory(5)
+    road = np.c_[rng.uniform(-6, 6, 200), np.full(200, 1.65), rng.uniform(6, 25, 200)]
+    points = np.concatenate([road, _landmarks(rng, 100)])
+    on_road = np.arange(300) < 200
+    keyframes = []
+    for k, pose in enumerate(truth):
+        camera = points @ pose[:3, :3].T + pose[:3, 3]
+        uv = project(camera, K) + rng.normal(0, 0.2, (300, 2))
+        outward = (uv - K[:2, 2]) / np.linalg.norm(uv - K[:2, 2], axis=1, keepdims=True)
+        uv[on_road] += drift_px * k * outward[on_road]
+        rays = np.c_[uv, np.ones(300)] @ np.linalg.inv(K).T
+        # The road in this camera: normal . X = offset.
+        normal = pose[:3, :3] @ np.array([0.0, -1.0, 0.0])
+        offset = -1.65 + normal @ pose[:3, 3]
+        depth, normals = np.full(300, np.nan), np.full((300, 3), np.nan)
+        depth[on_road] = offset / (rays[on_road] @ normal)
+        normals[on_road] = normal / (rays[on_road] @ normal)[:, None]
+        wall = ~on_road & (rng.random(300) < 0.6)
+        depth[wall] = camera[wall, 2] + rng.normal(0, 0.03, wall.sum())
+        normals[wall] = [0.0, 0.0, 1.0]
+        kind = np.where(on_road, labels.ROAD, labels.BUILDING)
+        ids = np.arange(300)
+        keyframes.append(Keyframe(frame=3 * k, ids=ids, points=uv, depths=depth, labels=kind, plane_normals=normals))
+    return truth, points, keyframes
+
+
+def test_depth_cost_to_the_plane_is_blind_to_drift_along_the_surface():
+    rng = np.random.default_rng(7)
+    truth, points, keyframes = _drifting_ground(0.6, rng)
+    start = _perturb(truth, rng)
+    errors = {}
+    for to_plane in (True, False):
+        config = LimoConfig(ba_depth_to_plane=to_plane, outlier_rejection_quantile=1.0)
+        landmarks = select_landmarks(keyframes, start, K, config, {})
+        # At the true poses and positions the road's depth residuals vanish only when measured to the plane.
+        problem = _Problem(truth, landmarks, K, config, np.ones(len(landmarks.obs_keyframe), bool))
+        residuals = problem.residuals(problem.pack(truth, points[landmarks.ids]))
+        depth_residuals = residuals[2 * len(landmarks.obs_keyframe) : -1]
+        road_depth = landmarks.ids[landmarks.obs_landmark[np.isfinite(landmarks.obs_depths)]] < 200
+        drifted = np.abs(depth_residuals[road_depth])
+        assert (drifted.max() < 1e-9) if to_plane else (np.median(drifted) > 0.05)
+        errors[to_plane] = _pose_errors(bundle_adjust(start, landmarks, K, config).poses_cw, truth)
+    # The reprojection cost still sees the drift, so the plane cost halves the pose errors rather than removing them.
+    assert errors[True][0] < 0.75 * errors[False][0]
+    assert errors[True][1] < 0.2 * errors[False][1]
+
+
+@pytest.mark.parametrize("to_plane", [True, False])
+def test_analytic_jacobian_matches_finite_differences(to_plane):
+    rng = np.random.default_rng(8)
+    truth, _, keyframes = _drifting_ground(0.3, rng)
+    start = _perturb(truth, rng)
+    config = LimoConfig(ba_depth_to_plane=to_plane)
+    landmarks = select_landmarks(keyframes, start, K, config, {})
+    problem = _Problem(start, landmarks, K, config, np.ones(len(landmarks.obs_keyframe), bool))
+    x = problem.pack(start, landmarks.positions)
+    analytic = problem.jacobian(x).toarray()
+    poses = 6 * (len(start) - 1)
+    for column in [*range(poses), *rng.choice(np.arange(poses, len(x)), 30, replace=False)]:
+        step = np.zeros(len(x))
+        step[column] = 1e-6
+        numeric = (problem.residuals(x + step) - problem.residuals(x - step)) / 2e-6
+        np.testing.assert_allclose(analytic[:, column], numeric, rtol=1e-4, atol=1e-4)
 
 
 def test_landmark_bins_keep_at_most_their_maximum_longest_tracks_first():

@@ -44,6 +44,12 @@ def test_depth_on_a_tilted_plane_is_recovered():
     assert found.mean() > 0.9
     np.testing.assert_allclose(depths.depth[found], truth[found], rtol=2e-3)
     assert not depths.on_ground.any()
+    # The plane each depth came from: the true plane's normal, scaled to a unit dot product with the ray.
+    rays = np.c_[features, np.ones(len(features))] @ np.linalg.inv(K).T
+    np.testing.assert_allclose(np.einsum("ij,ij->i", depths.plane_normal[found], rays[found]), 1.0, rtol=1e-9)
+    direction = depths.plane_normal[found] / np.linalg.norm(depths.plane_normal[found], axis=1, keepdims=True)
+    np.testing.assert_allclose(np.abs(direction @ normal), 1.0, atol=1e-3)
+    assert np.isnan(depths.plane_normal[~found]).all()
 
 
 def test_depth_takes_the_foreground_and_rejects_far_and_oblique_planes():
@@ -105,6 +111,9 @@ def test_ground_depth_follows_the_local_ground_height():
     feature_labels = np.array([labels.ROAD, labels.TERRAIN])
     local = estimate_depths(features, lidar, K, LimoConfig(), ground_plane=plane, feature_labels=feature_labels)
     np.testing.assert_allclose(local.depth, [10.0, 10.0], rtol=1e-9)
+    # Every point of the verge measures the verge feature's depth against the shifted plane: m . X = 10 m.
+    verge_points = np.array([[0.0, 1.68, 4.0], [3.0, 1.68, 25.0], [-2.0, 1.68, 10.0]])
+    np.testing.assert_allclose(verge_points @ local.plane_normal[1], 10.0, rtol=1e-9)
     # One plane for the frame puts the verge feature 1.8 % too near.
     single = estimate_depths(
         features, lidar, K, LimoConfig(ground_local_height=False), ground_plane=plane, feature_labels=feature_labels
