@@ -9,7 +9,8 @@ The GA part runs ``ga-tune --target limo`` into ``benchmarks/runs/limo_synth_ga`
 than one sitting resumes where it stopped), or resumes it there: a finished run is reused, so the GA can run first on
 its own (``ga-tune resume benchmarks/runs/limo_synth_ga``, or on a cluster) and the page be written afterwards.
 
-Sequences are rendered once into ``--data`` (``data/synth`` by default, git-ignored) and reused.
+Sequences are rendered once into ``--data`` (``data/synth`` by default, git-ignored) and reused. The page's text outside
+its generated block is hand-written and kept.
 """
 
 from __future__ import annotations
@@ -17,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shutil
 import sys
 import time
@@ -25,6 +25,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _machine import machine_description
+from _page import write_page
 
 from limo_py.config import LimoConfig
 from limo_py.kitti import KittiFormatError, KittiSequence
@@ -41,19 +43,6 @@ TUNING = [("t01", "01", 0), ("t04", "04", 0), ("t01b", "01", 3), ("t04b", "04", 
 #: pipeline (RANSAC) seeds every limo_py figure is averaged over
 PIPELINE_SEEDS = (0, 1, 2)
 GA_DIR = ROOT / "benchmarks" / "runs" / "limo_synth_ga"
-
-
-def machine() -> str:
-    """:return: CPU model and core count"""
-    model = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{model}, {os.cpu_count()} cores"
 
 
 def load_average() -> str:
@@ -224,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         "# limo_py on synthetic KITTI sequences",
         "",
-        f"Machine: {machine()}; load average at start {load_before}.",
+        f"Machine: {machine_description()}; load average at start {load_before}.",
         f"Written by `benchmarks/limo_synth.py` in {{minutes}} min. Accuracy sequences: {args.frames} frames at scale "
         f"{args.scale} ({rig.image_size[0]}x{rig.image_size[1]}, 2x2 supersampled), lidar 64 x 2048. Every limo_py error "
         f"is the mean over the pipeline (RANSAC) seeds {', '.join(map(str, PIPELINE_SEEDS))}; KISS-ICP is deterministic.",
@@ -369,8 +358,8 @@ def main(argv: list[str] | None = None) -> int:
     minutes = (time.time() - started) / 60.0
     lines[3] = lines[3].replace("{minutes}", f"{minutes:.0f}")
     lines.append(f"Load average at the end: {load_average()}.")
-    Path(args.results).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.results).write_text("\n".join(lines) + "\n")
+    # The title is the page's; the hand-written text after the generated block is kept.
+    write_page(Path(args.results), lines[0].removeprefix("# "), "\n".join(lines[2:]))
     print(f"-> {args.results}")
     return 0
 

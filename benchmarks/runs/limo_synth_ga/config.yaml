@@ -50,6 +50,6 @@ seed: 1
 seeds_per_eval: 3
 reevaluate: false
 executor: process
-workers: 1
+workers: 2
 dask_address: null
 timeout: 1800.0
