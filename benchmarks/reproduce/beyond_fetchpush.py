@@ -76,6 +76,11 @@ CANDIDATES: dict[str, tuple[str, dict, float]] = {
     "AACHER A1C1 GA B2048 UTD0.4": ("ddpg_her_ga.yml", {**A1C1, "batch_size": 2048}, 0.4),
     "AACHER A1C1 GA B4096 UTD0.4": ("ddpg_her_ga.yml", {**A1C1, "batch_size": 4096}, 0.4),
     "AACHER A1C1 GA B4096 UTD0.2": ("ddpg_her_ga.yml", {**A1C1, "batch_size": 4096}, 0.2),  # B2048 UTD0.4's samples
+    "AACHER A1C1 GA B2048 UTD0.4 LN": (
+        "ddpg_her_ga.yml",
+        {**A1C1, "batch_size": 2048, "policy_kwargs": {"net_arch": [256, 256, 256], "layer_norm": True}},
+        0.4,
+    ),
 }
 REFERENCES = ("DDPG+HER (rl-zoo)", "TQC+HER (rl-zoo)")
 SETTINGS = (*CANDIDATES, *REFERENCES)
