@@ -32,7 +32,7 @@ class LandmarkSet:
     :param obs_landmark: (O,) landmark index of each observation
     :param obs_points: (O, 2) observed pixels
     :param obs_depths: (O,) lidar depths (NaN where none)
-    :param obs_plane_normals: (O, 3) scaled normals of the planes the depths came from (NaN where no depth): the
+    :param obs_plane_normals: (O, 3) scaled normals of the planes the depths came from (NaN where there is none): the
         bundle adjustment's depth cost can measure a landmark against its plane rather than along its pixel's ray
     """
 
@@ -48,10 +48,8 @@ class LandmarkSet:
 
 
 def _plane_normals(keyframe: Keyframe) -> np.ndarray:
-    """A keyframe's scaled plane normals; without them each depth is measured along the camera's z axis."""
-    if keyframe.plane_normals is not None:
-        return keyframe.plane_normals
-    return np.where(np.isfinite(keyframe.depths)[:, None], np.array([0.0, 0.0, 1.0]), np.nan)
+    """A keyframe's scaled plane normals, NaN where it has none (the bundle adjustment then measures along z)."""
+    return np.full((len(keyframe.ids), 3), np.nan) if keyframe.plane_normals is None else keyframe.plane_normals
 
 
 def _back_project(point: np.ndarray, depth: np.ndarray, k_inv: np.ndarray, pose_cw: np.ndarray) -> np.ndarray:

@@ -147,7 +147,7 @@ def test_depth_cost_to_the_plane_is_blind_to_drift_along_the_surface():
         drifted = np.abs(depth_residuals[road_depth])
         assert (drifted.max() < 1e-9) if to_plane else (np.median(drifted) > 0.05)
         errors[to_plane] = _pose_errors(bundle_adjust(start, landmarks, K, config).poses_cw, truth)
-    # The reprojection cost still sees the drift, so the plane cost halves the pose errors rather than removing them.
+    # The reprojection cost still sees the drift, so the plane cost lowers the pose errors rather than removing them.
     assert errors[True][0] < 0.75 * errors[False][0]
     assert errors[True][1] < 0.2 * errors[False][1]
 
