@@ -189,7 +189,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", default=str(ROOT / "data" / "synth"), help="where the synthetic sequences are kept")
     parser.add_argument("--frames", type=int, default=150, help="frames per evaluation sequence")
-    parser.add_argument("--scale", type=float, default=0.5, help="image scale of the accuracy sequences")
+    parser.add_argument(
+        "--scale", type=float, default=1.0, help="image scale of the accuracy and tuning sequences (1: KITTI's 1241x376)"
+    )
     parser.add_argument("--speed-frames", type=int, default=40, help="frames of the full-resolution speed sequence")
     parser.add_argument("--tune-frames", type=int, default=80, help="frames of each tuning sequence used by the GA")
     parser.add_argument("--population", type=int, default=16, help="GA population (default 16)")

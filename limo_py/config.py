@@ -67,6 +67,10 @@ class LimoConfig:
     :param min_depth_m: depths below this are rejected
     :param max_depth_m: depths beyond this are rejected (30 m in the dissertation, 100 m in LIMO's config)
     :param max_ray_plane_angle_deg: largest angle between the viewing ray and the local plane's normal
+    :param depth_surrounded_by_foreground: accept a local-plane depth only where the feature lies among its foreground
+        points in the image (no half-plane through the feature holds them all). A feature just past the edge of a
+        nearer object otherwise takes that object's depth: on a synthetic street 13 % of the non-ground depths were
+        more than 5 % off (nearly all too near, most by 10-60 %), 0.9 % with this test. Not in LIMO
 
     Ground plane:
 
@@ -152,6 +156,7 @@ class LimoConfig:
     min_depth_m: float = 1.0
     max_depth_m: float = 30.0
     max_ray_plane_angle_deg: float = 85.0
+    depth_surrounded_by_foreground: bool = True
 
     ground_ransac_threshold_m: float = 0.2
     ground_ransac_iterations: int = 600

@@ -119,6 +119,28 @@ def _median_height(plane: GroundPlane, points: np.ndarray, ground: np.ndarray) -
     return np.nanmedian(np.where(ground, distance, np.nan), axis=1)
 
 
+def _surrounded(features: np.ndarray, points: np.ndarray, foreground: np.ndarray, camera_matrix: np.ndarray) -> np.ndarray:
+    """
+    Whether each feature lies inside the image hull of its foreground points: either one of them projects within
+    half a pixel of it, or the largest angular gap between them, seen from the feature, is below 180 degrees.
+
+    :param features: (N, 2) pixel positions
+    :param points: (N, B, 3) camera-frame lidar points of each feature's box
+    :param foreground: (N, B) the foreground ones
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        du = camera_matrix[0, 0] * points[:, :, 0] / points[:, :, 2] + camera_matrix[0, 2] - features[:, 0:1]
+        dv = camera_matrix[1, 1] * points[:, :, 1] / points[:, :, 2] + camera_matrix[1, 2] - features[:, 1:2]
+    covered = (foreground & (du**2 + dv**2 <= 0.25)).any(axis=1)
+    angle = np.sort(np.where(foreground, np.arctan2(dv, du), 4 * np.pi), axis=1)  # padding sorts last
+    count = foreground.sum(axis=1)
+    gaps = np.diff(angle, axis=1)
+    gaps = np.where(np.arange(gaps.shape[1]) < (count - 1)[:, None], gaps, 0.0)
+    last = np.take_along_axis(angle, np.maximum(count - 1, 0)[:, None], axis=1)[:, 0]
+    wrap = np.where(count > 0, angle[:, 0] + 2 * np.pi - last, 2 * np.pi)
+    return covered | (np.maximum(gaps.max(axis=1, initial=0.0), wrap) < np.pi)
+
+
 def estimate_depths(
     features: np.ndarray,
     lidar: LidarImage,
@@ -232,8 +254,12 @@ def estimate_depths(
     fg_min = np.min(np.where(foreground, z_local, np.inf), axis=1)
     fg_max = np.max(np.where(foreground, z_local, -np.inf), axis=1)
     margin = config.depth_histogram_bin_m
+    surrounded = True
+    if config.depth_surrounded_by_foreground:
+        surrounded = _surrounded(features[rows], points_local, foreground, camera_matrix)
     accept = (
         has_foreground
+        & surrounded
         & (area[pick, best] > 0)
         & (image_area >= config.min_triangle_area_px2)
         & (cos_angle >= np.cos(np.radians(config.max_ray_plane_angle_deg)))

@@ -77,6 +77,24 @@ def test_depth_takes_the_foreground_and_rejects_far_and_oblique_planes():
     assert np.isnan(estimate_depths(feature, lidar, K, strict).depth).all()
 
 
+def test_a_feature_past_the_edge_of_a_nearer_plane_gets_no_depth_from_it():
+    # A plane at 8 m ends at u = 320 in front of a wall at 20 m; the depth box (8 px wide) of a feature just past
+    # the edge still holds the near plane's points, and foreground segmentation picks them.
+    near = _plane_cloud(np.array([0.0, 0.0, 1.0]), 8.0, spacing_deg=0.1)
+    far = _plane_cloud(np.array([0.0, 0.0, 1.0]), 20.0, spacing_deg=0.1)
+    points = np.concatenate([near[near[:, 0] / near[:, 2] < 0.0], far])
+    lidar = index_lidar(points, K, SIZE, np.zeros(len(points), bool))
+    past_edge = np.array([[321.5, 120.0], [322.5, 100.0]])
+    inside = np.array([[318.0, 120.0], [300.0, 110.0]])
+    features = np.concatenate([past_edge, inside])
+    surrounded = estimate_depths(features, lidar, K, LimoConfig())
+    assert np.isnan(surrounded.depth[:2]).all()
+    np.testing.assert_allclose(surrounded.depth[2:], 8.0, rtol=1e-6)
+    # Without the test the features past the edge take the near plane's depth, 12 m short.
+    lidar_only = estimate_depths(features, lidar, K, LimoConfig(depth_surrounded_by_foreground=False))
+    np.testing.assert_allclose(lidar_only.depth, 8.0, rtol=1e-6)
+
+
 def test_ransac_ground_plane_and_ground_feature_depth():
     rng = np.random.default_rng(1)
     ground = np.c_[rng.uniform(-10, 10, 4000), 1.65 + rng.normal(0, 0.02, 4000), rng.uniform(2, 30, 4000)]
