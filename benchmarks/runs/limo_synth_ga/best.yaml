@@ -1,8 +1,8 @@
-# ga-tune best of /work/main/benchmarks/runs/limo_synth_ga: fitness 1.41769 at evaluation 26
-# params {"outlier_rejection_quantile": 0.978, "max_landmarks_near": 510, "max_landmarks_middle": 619, "max_landmarks_far": 695, "vegetation_weight": 0.728}
+# ga-tune best of /work/main/benchmarks/runs/limo_synth_ga: fitness 5.04124 at evaluation 0
+# params {"outlier_rejection_quantile": 0.821, "max_landmarks_near": 474, "max_landmarks_middle": 943, "max_landmarks_far": 938, "vegetation_weight": 0.064}
 limo:
-  outlier_rejection_quantile: 0.978
-  max_landmarks_near: 510
-  max_landmarks_middle: 619
-  max_landmarks_far: 695
-  vegetation_weight: 0.728
+  outlier_rejection_quantile: 0.821
+  max_landmarks_near: 474
+  max_landmarks_middle: 943
+  max_landmarks_far: 938
+  vegetation_weight: 0.064

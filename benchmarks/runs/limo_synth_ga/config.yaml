@@ -47,7 +47,7 @@ pressure: 1.5
 swap: 0.5
 mutation_rate: 0.1
 seed: 1
-seeds_per_eval: 3
+seeds_per_eval: 2
 reevaluate: false
 executor: process
 workers: 2
