@@ -91,8 +91,8 @@ def test_a_feature_past_the_edge_of_a_nearer_plane_gets_no_depth_from_it():
     assert np.isnan(surrounded.depth[:2]).all()
     np.testing.assert_allclose(surrounded.depth[2:], 8.0, rtol=1e-6)
     # Without the test the features past the edge take the near plane's depth, 12 m short.
-    lidar_only = estimate_depths(features, lidar, K, LimoConfig(depth_surrounded_by_foreground=False))
-    np.testing.assert_allclose(lidar_only.depth, 8.0, rtol=1e-6)
+    unchecked = estimate_depths(features, lidar, K, LimoConfig(depth_surrounded_by_foreground=False))
+    np.testing.assert_allclose(unchecked.depth, 8.0, rtol=1e-6)
 
 
 def test_ransac_ground_plane_and_ground_feature_depth():
