@@ -132,13 +132,14 @@ def _surrounded(features: np.ndarray, points: np.ndarray, foreground: np.ndarray
         du = camera_matrix[0, 0] * points[:, :, 0] / points[:, :, 2] + camera_matrix[0, 2] - features[:, 0:1]
         dv = camera_matrix[1, 1] * points[:, :, 1] / points[:, :, 2] + camera_matrix[1, 2] - features[:, 1:2]
     covered = (foreground & (du**2 + dv**2 <= 0.25)).any(axis=1)
-    angle = np.sort(np.where(foreground, np.arctan2(dv, du), 4 * np.pi), axis=1)  # padding sorts last
-    count = foreground.sum(axis=1)
-    gaps = np.diff(angle, axis=1)
-    gaps = np.where(np.arange(gaps.shape[1]) < (count - 1)[:, None], gaps, 0.0)
-    last = np.take_along_axis(angle, np.maximum(count - 1, 0)[:, None], axis=1)[:, 0]
-    wrap = np.where(count > 0, angle[:, 0] + 2 * np.pi - last, 2 * np.pi)
-    return covered | (np.maximum(gaps.max(axis=1, initial=0.0), wrap) < np.pi)
+    angle = np.where(foreground, np.arctan2(dv, du), np.inf)
+    first = np.min(angle, axis=1, keepdims=True)
+    first = np.where(np.isfinite(first), first, 0.0)
+    # The first angle again, one turn on, closes the circle; it also pads the rows' background entries, which then
+    # sort last and add gaps of zero.
+    turn = first + 2 * np.pi
+    angle = np.sort(np.concatenate([np.where(foreground, angle, turn), turn], axis=1), axis=1)
+    return covered | (foreground.any(axis=1) & (np.diff(angle, axis=1).max(axis=1) < np.pi))
 
 
 def estimate_depths(
