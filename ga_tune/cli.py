@@ -147,17 +147,26 @@ def _start(argv: list[str]) -> int:
         settings["space"] = read_yaml(args.space_file)
     config = TuneConfig.from_dict(settings, source=known.config_file or "the flags")
     summary = tuner.start(args.out, config, progress=not args.no_progress)
-    _print_summary(summary)
-    if not args.no_report:
+    status = _print_summary(summary)
+    if not args.no_report and status == 0:
         report.report(args.out)
-    return 0
+    return status
 
 
-def _print_summary(summary: Any) -> None:
+def _print_summary(summary: Any) -> int:
+    """Print the run's outcome; :return: the exit status, 1 when every candidate failed."""
+    if summary.evaluations and summary.failed == summary.evaluations:
+        print(
+            f"ga-tune: error: all {summary.evaluations} candidates failed, the first with: {summary.first_error}. "
+            f"Fix that and run again; every traceback is in {summary.run_dir / 'journal.jsonl'}",
+            file=sys.stderr,
+        )
+        return 1
     print(
         f"ga-tune: {summary.evaluations} candidates, {summary.failed} failed; best fitness {summary.best_fitness} "
         f"with {summary.best_params}; results in {summary.run_dir}"
     )
+    return 0
 
 
 def _resume(argv: list[str]) -> int:
@@ -176,10 +185,10 @@ def _resume(argv: list[str]) -> int:
         dask_address=args.dask_address,
         timeout=args.timeout,
     )
-    _print_summary(summary)
-    if not args.no_report:
+    status = _print_summary(summary)
+    if not args.no_report and status == 0:
         report.report(args.run_dir)
-    return 0
+    return status
 
 
 def _report(argv: list[str]) -> int:

@@ -59,6 +59,7 @@ class RunSummary:
     failed: int
     best_fitness: float | None
     best_params: dict[str, Any] | None
+    first_error: str | None = None  # the first line of the first failed evaluation's error
 
 
 def resolve(config: TuneConfig) -> tuple[TargetSpec, Target, SearchSpace, dict[str, Any]]:
@@ -251,4 +252,5 @@ def _run(run: RunDirectory, config: TuneConfig, *, progress: bool) -> RunSummary
         failed=sum(r["status"] != "ok" for r in records.values()),
         best_fitness=None if best is None else best["fitness"],
         best_params=None if best is None else best["params"],
+        first_error=next((r["error"].splitlines()[0] for r in records.values() if r.get("error")), None),
     )

@@ -15,7 +15,7 @@ from ga_tune.space import FloatGene, IntGene, SearchSpace
 from ga_tune.targets.base import TargetSpec
 from limo_py.cli import parse_overrides
 from limo_py.config import LimoConfig
-from limo_py.metrics import KITTI_LENGTHS
+from limo_py.metrics import KITTI_LENGTHS, trajectory_distances
 
 METRICS = ("kitti", "ape")
 
@@ -58,6 +58,8 @@ class LimoFitness:
     :param lengths: devkit segment lengths in m (shorter ones for short sequences)
     :param max_frames: evaluate only the first frames of each sequence
     :param overrides: fixed LimoConfig parameters applied before the genes
+    :raises ValueError: before any evaluation, for a sequence that cannot be scored: unreadable, without ground
+        truth, or (``kitti``) with a path shorter than the shortest segment length
     """
 
     def __init__(
@@ -78,18 +80,36 @@ class LimoFitness:
         self.lengths = tuple(float(x) for x in lengths)
         self.max_frames = max_frames
         self.base = LimoConfig().replace(**(overrides or {}))
+        for path in self.sequences:
+            self._check(path)
+
+    def _check(self, path: str) -> None:
+        """Refuse a sequence that every evaluation would fail on, so that the GA does not start at all."""
+        from limo_py.kitti import KittiFormatError, KittiSequence, resolve_sequence_dir
+
+        poses = KittiSequence(resolve_sequence_dir(path)).poses
+        if poses is None:
+            raise KittiFormatError(f"{path}: no ground-truth poses (DATASET/poses/NN.txt); the fitness needs them")
+        if self.metric == "kitti":
+            used = poses[: self.max_frames]
+            length = float(trajectory_distances(used)[-1])
+            if length < min(self.lengths):
+                frames = f"over its first {len(used)} frames " if self.max_frames is not None else ""
+                raise ValueError(
+                    f"{path}: the ground-truth path {frames}is {length:.1f} m, shorter than the shortest segment length "
+                    f"{min(self.lengths):g} m; give shorter segments (--lengths {length / 4:.0f} {length / 2:.0f}), "
+                    "more frames, or --metric ape"
+                )
 
     def __call__(self, params: dict[str, float | int], seed: int) -> tuple[float, dict[str, Any]]:
-        from limo_py.kitti import KittiFormatError, KittiSequence, resolve_sequence_dir
+        from limo_py.kitti import KittiSequence, resolve_sequence_dir
         from limo_py.metrics import ape_rmse, kitti_errors
         from limo_py.pipeline import run_sequence
 
         config = config_from_params(dict(params), self.base.replace(seed=int(seed)))
         errors, metrics = [], {}
         for path in self.sequences:
-            sequence = KittiSequence(resolve_sequence_dir(path))
-            if sequence.poses is None:
-                raise KittiFormatError(f"{path}: no ground-truth poses (DATASET/poses/NN.txt); the fitness needs them")
+            sequence = KittiSequence(resolve_sequence_dir(path))  # its ground truth was checked by __init__
             poses, stats = run_sequence(sequence, config, max_frames=self.max_frames, progress=False)
             truth = sequence.poses[: len(poses)]
             ape = ape_rmse(truth, poses)

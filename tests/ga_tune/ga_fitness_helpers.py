@@ -70,3 +70,8 @@ def sleep_and_note_pid(params, seed):
         pass
     time.sleep(60)
     return 0.0, {}
+
+
+def always_fails(params, seed):
+    """A fitness with a mistake in it: every candidate fails the same way."""
+    raise KeyError("learning_rte")

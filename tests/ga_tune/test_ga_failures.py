@@ -58,3 +58,21 @@ def test_a_run_with_misbehaving_evaluations_completes(tmp_path):
 
 def test_misbehaving_helper_is_what_the_workers_run():
     assert misbehaving({"b0": 1, "b1": 1, "b2": 0}, 0) == (2.0, {})
+
+
+def test_a_run_whose_every_candidate_fails_exits_1_naming_the_first_error(tmp_path, capsys):
+    from ga_tune.cli import main
+
+    space = tmp_path / "space.yaml"
+    space.write_text("b0: {type: int, low: 0, high: 1}\n")
+    argv = [
+        "--target", "python", "--function", "ga_fitness_helpers:always_fails", "--python-path", HERE,
+        "--space", str(space), "--population", "2", "--generations", "1", "--executor", "serial",
+        "--out", str(tmp_path / "run"), "--no-progress",
+    ]  # fmt: skip
+    assert main(argv) == 1
+    error = capsys.readouterr().err.strip()
+    assert error.startswith("ga-tune: error: all ") and "the first with: KeyError: 'learning_rte'" in error
+    assert str(tmp_path / "run" / "journal.jsonl") in error and "\n" not in error
+    assert not (tmp_path / "run" / "best.yaml").exists()
+    assert main(["resume", str(tmp_path / "run"), "--no-progress"]) == 1  # nothing to resume into: same verdict

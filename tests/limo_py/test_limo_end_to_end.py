@@ -130,6 +130,18 @@ def test_ga_target_fitness_is_one_over_the_mean_error(dataset):
         fitness({"delta": 0.5}, seed=0)
 
 
+def test_a_sequence_too_short_for_the_segments_is_refused_before_the_ga_starts(dataset, tmp_path, capsys):
+    from ga_tune.cli import main as ga_main
+    from limo_py.ga_target import LimoFitness
+
+    with pytest.raises(ValueError, match=r"over its first 12 frames is 1\d\.\d m, shorter than .* 100 m; give shorter"):
+        LimoFitness(sequences=[str(dataset / "04")], max_frames=12)
+    LimoFitness(sequences=[str(dataset / "04")], max_frames=12, metric="ape")  # the APE needs no segments
+    argv = ["--target", "limo", "--sequences", str(dataset / "04"), "--max-frames", "12", "--out", str(tmp_path / "ga")]
+    assert ga_main(argv) == 2
+    assert "--metric ape" in capsys.readouterr().err and not (tmp_path / "ga").exists()
+
+
 def test_tiny_ga_tune_run_completes(dataset, tmp_path):
     from ga_tune.cli import main as ga_main
 
