@@ -14,6 +14,9 @@ as an off-policy epoch, rounded up to whole rollouts by SB3.
 
 Observation normalisation: if the model's env is wrapped in ``VecNormalize``, test observations are normalised
 with its running statistics (without updating them).
+
+Given a ``checkpoint`` folder, :func:`train_epochs` saves the run there between epochs and, when the folder already
+holds one, resumes after its last saved epoch (:mod:`sb3_aacher.common.checkpoint`).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 import torch as th
@@ -29,6 +33,8 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_aacher.common.checkpoint import load_checkpoint, save_checkpoint
 
 
 def default_n_cycles(env_id: str) -> int:
@@ -173,6 +179,8 @@ def train_epochs(
     schedule: EpochSchedule,
     *,
     stop: Callable[[list[EpochRecord]], bool] | None = None,
+    checkpoint: str | Path | None = None,
+    checkpoint_interval: float = 300.0,
 ) -> list[EpochRecord]:
     """Train ``model`` epoch by epoch; test after each epoch; stop after ``schedule.n_epochs`` or when ``stop`` says.
 
@@ -183,6 +191,10 @@ def train_epochs(
     :param eval_env: a separate env for the test episodes
     :param schedule: the epoch shape
     :param stop: called with the history after each epoch; ``True`` ends training (e.g. the target was reached)
+    :param checkpoint: a folder to save the run in between epochs and to resume it from; ``None``: no checkpoints.
+        A resumed run returns the saved epochs' records too, and its ``wall_time`` counts on from theirs
+    :param checkpoint_interval: seconds of training between two saves (0: after every epoch). A save copies the
+        whole replay buffer, so saving after every short epoch would slow training
     """
     env = model.get_env()
     if env is None:
@@ -197,8 +209,13 @@ def train_epochs(
         steps_per_epoch = schedule.steps_per_epoch or schedule.n_cycles * steps_per_cycle * env.num_envs
 
     history: list[EpochRecord] = []
-    start = time.perf_counter()
-    for epoch in range(1, schedule.n_epochs + 1):
+    if checkpoint is not None:
+        history = [EpochRecord(**record) for record in load_checkpoint(checkpoint, model, asdict(schedule))]
+        if history and stop is not None and stop(history):
+            return history
+    start = time.perf_counter() - (history[-1].wall_time if history else 0.0)
+    saved = time.perf_counter()
+    for epoch in range(len(history) + 1, schedule.n_epochs + 1):
         model.learn(total_timesteps=steps_per_epoch, reset_num_timesteps=epoch == 1, log_interval=None)
         success, reward, test_q = evaluate(model, eval_env, schedule.n_test_episodes)
         train_q = model.logger.name_to_value.get("train/q_mean")
@@ -214,6 +231,9 @@ def train_epochs(
                 test_q_mean=test_q,
             )
         )
+        if checkpoint is not None and time.perf_counter() - saved >= checkpoint_interval:
+            save_checkpoint(checkpoint, model, [r.to_dict() for r in history], asdict(schedule))
+            saved = time.perf_counter()
         if stop is not None and stop(history):
             break
     return history

@@ -1,5 +1,8 @@
 """Baselines-style epochs on real SB3 models, the "first epoch reaching the target" rule, and BaselinesDDPG."""
 
+from dataclasses import asdict
+
+import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import PPO, HerReplayBuffer
@@ -7,6 +10,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_aacher import AACHER
+from sb3_aacher.common.checkpoint import load_checkpoint
 from sb3_aacher.epochs import EpochSchedule, default_n_cycles, first_epoch_reaching, train_epochs
 from sb3_aacher.presets import BASELINES_DDPG_HER, BASELINES_NORMALIZE, BaselinesDDPG
 
@@ -107,3 +111,77 @@ def test_on_policy_epochs_are_a_number_of_env_steps():
     )
     assert [r.env_steps for r in history] == [256, 512]  # 2 rollouts of 64 x 2 envs each
     assert all(r.test_q_mean is None for r in history)
+
+
+def same(a, b) -> bool:
+    """Exact equality of nested dicts and lists of tensors and numbers."""
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+    if isinstance(a, list | tuple):
+        return isinstance(b, list | tuple) and len(a) == len(b) and all(map(same, a, b))
+    if isinstance(a, th.Tensor):
+        return isinstance(b, th.Tensor) and th.equal(a, b)
+    return a == b
+
+
+def test_a_checkpointed_run_resumes_after_its_last_saved_epoch(tmp_path):
+    folder = tmp_path / "run"
+    schedule = EpochSchedule(n_epochs=3, n_cycles=1, n_batches=2, n_test_episodes=1)
+    first = ddpg(n_envs=1, batch_size=32)
+    # The run is "killed" after its second epoch: stop there.
+    saved = train_epochs(
+        first,
+        make_vec_env("FetchReach-v4", n_envs=1, seed=1),
+        schedule,
+        stop=lambda h: len(h) == 2,
+        checkpoint=folder,
+        checkpoint_interval=0,
+    )
+    assert sorted(p.name for p in folder.iterdir()) == [
+        "normalize-2.pkl",
+        "parameters-2.pt",
+        "replay_buffer-2.pkl",
+        "state.json",
+    ]  # epoch 1's files were replaced
+
+    restored = ddpg(n_envs=1, batch_size=32)  # a new process builds the same model afresh...
+    assert load_checkpoint(folder, restored, asdict(schedule)) == [r.to_dict() for r in saved]
+    assert same(first.get_parameters(), restored.get_parameters())  # weights and optimiser states, moments included
+    assert (restored.num_timesteps, restored._n_updates) == (first.num_timesteps, first._n_updates) == (200, 4)
+    assert restored.replay_buffer.pos == first.replay_buffer.pos == 200
+    for name in ("actions", "ep_start", "ep_length"):
+        assert np.array_equal(getattr(restored.replay_buffer, name), getattr(first.replay_buffer, name))
+    for key, rows in first.replay_buffer.next_observations.items():
+        assert np.array_equal(restored.replay_buffer.next_observations[key], rows)  # all 20,000 rows, zeros after 200
+    full_bytes = sum(rows.nbytes for rows in first.replay_buffer.observations.values())
+    assert (folder / "replay_buffer-2.pkl").stat().st_size < 0.05 * full_bytes  # only the 200 filled rows are saved
+    stats, restored_stats = first.get_vec_normalize_env().obs_rms, restored.get_vec_normalize_env().obs_rms
+    assert np.array_equal(stats["observation"].mean, restored_stats["observation"].mean)
+
+    resumed = ddpg(n_envs=1, batch_size=32)  # ...and trains it on from epoch 3
+    history = train_epochs(resumed, make_vec_env("FetchReach-v4", n_envs=1, seed=1), schedule, checkpoint=folder)
+    assert [r.to_dict() for r in history[:2]] == [r.to_dict() for r in saved]
+    assert [r.env_steps for r in history] == [100, 200, 300] and resumed._n_updates == 3 * 2
+    assert history[2].wall_time > history[1].wall_time
+    with pytest.raises(ValueError, match="saved under the schedule .*n_epochs': 3.*Delete that folder"):
+        train_epochs(
+            ddpg(n_envs=1, batch_size=32),
+            make_vec_env("FetchReach-v4", n_envs=1, seed=1),
+            EpochSchedule(n_epochs=3, n_cycles=2, n_batches=2, n_test_episodes=1),
+            checkpoint=folder,
+        )
+
+
+def test_sb3s_whole_buffer_pickle_loads_and_a_corrupt_checkpoint_is_refused_naming_its_folder(tmp_path):
+    folder = tmp_path / "run"
+    schedule = EpochSchedule(n_epochs=1, n_cycles=1, n_batches=1, n_test_episodes=1)
+    model = ddpg(n_envs=1, batch_size=32)
+    train_epochs(model, make_vec_env("FetchReach-v4", n_envs=1, seed=1), schedule, checkpoint=folder, checkpoint_interval=0)
+    model.save_replay_buffer(folder / "replay_buffer-1.pkl")  # SB3's own pickle of the whole buffer loads too
+    restored = ddpg(n_envs=1, batch_size=32)
+    load_checkpoint(folder, restored, asdict(schedule))
+    assert np.array_equal(restored.replay_buffer.actions, model.replay_buffer.actions) and restored.replay_buffer.pos == 100
+    (folder / "replay_buffer-1.pkl").write_bytes(b"torn")
+    with pytest.raises(ValueError, match=f"cannot resume from the checkpoint {folder}: .*Delete that folder"):
+        load_checkpoint(folder, ddpg(n_envs=1, batch_size=32), asdict(schedule))
+    assert load_checkpoint(tmp_path / "none", ddpg(n_envs=1, batch_size=32), asdict(schedule)) == []

@@ -43,6 +43,27 @@ def test_table_3_2_tiny_run_counts_steps_and_resumes(tmp_path: Path) -> None:
     assert main_guard(table_3_2.main, [*argv[:4], "--seeds", "a-b"]) == 2
 
 
+def test_a_killed_run_resumes_from_its_checkpoint_which_goes_once_its_line_is_written(tmp_path: Path) -> None:
+    from common import RunSpec, run_all
+
+    spec = RunSpec(
+        setting="DDPG+HER",
+        algo="baselines_ddpg",
+        env_id="FetchReach-v4",
+        schedule={"n_epochs": 2, "n_cycles": 1, "n_batches": 1, "n_test_episodes": 1},
+        hyperparams={"buffer_size": 10_000, "batch_size": 32},
+        checkpoint_dir=str(tmp_path / "checkpoints"),
+        checkpoint_interval=0,
+    )
+    _, trained = spec({}, 0)  # both epochs, checkpointed after each; then the process "dies" before the JSONL line
+    folder = spec.checkpoint_path(0)
+    assert json.loads((folder / "state.json").read_text())["records"][-1]["env_steps"] == 200
+    [record] = run_all([spec], [0], tmp_path / "runs.jsonl", executor="serial")
+    assert record["metrics"] == trained  # resumed after epoch 2: nothing trained again, wall times included
+    assert not folder.exists() and "checkpoint_dir" not in record["spec"]
+    assert record["key"] == RunSpec(**{**record["spec"], "checkpoint_dir": "elsewhere"}).key(0)  # not part of the key
+
+
 def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
     import argparse
 

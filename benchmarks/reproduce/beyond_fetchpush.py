@@ -14,8 +14,8 @@ episodes; a run stops at its first test with success >= 0.85 (that test's env-st
 - ``TQC+HER (rl-zoo)``: sb3-contrib TQC + HER with rl-zoo3's FetchPush hyperparameters, unnormalised as there
 
 rl-zoo3 updates after every env step (``train_freq 1``); here every setting collects 2 episodes (100 steps) and then
-takes ``UTD x 100`` gradient steps, the same number. Results go to ``<out>/beyond_fetchpush.jsonl`` (a rerun resumes),
-the page to ``--page``.
+takes ``UTD x 100`` gradient steps, the same number. Results go to ``<out>/beyond_fetchpush.jsonl`` (a rerun skips
+the finished runs, and resumes a killed one from its checkpoint), the page to ``--page``.
 """
 
 from __future__ import annotations
@@ -128,7 +128,8 @@ def render(records: list[dict], floor: dict, page: Path, command: str, max_steps
         final_text = ", ".join(f"{f:.2f}" for f in finals if f is not None) or "-"
         per_seed = ", ".join(f"{s:,}" if s is not None else "not reached" for s in steps)
         best = ", ".join(f"{max(r['metrics']['success']):.2f}" for r in runs)
-        hours = np.mean([r["wall_time"] for r in runs]) / 3600.0
+        # A resumed run's record times its last process only; its curves count on from the checkpointed epochs.
+        hours = np.mean([max(r["wall_time"], r["metrics"]["wall_time"][-1]) for r in runs]) / 3600.0
         rows.append([setting, len(runs), median_text, per_seed, best, final_text, f"{hours:.2f}"])
     headers = ["setting", "seeds", "median env steps to 0.85", "per seed", "best test success"]
     headers += [f"final success ({final_episodes} ep.)", "hours per run"]

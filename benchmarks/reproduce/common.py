@@ -4,7 +4,9 @@ A run is one (setting, seed) pair: a :class:`RunSpec` (algorithm, env, epoch sch
 a seed builds the env and the model, trains epoch by epoch (:func:`sb3_aacher.epochs.train_epochs`) and returns the
 per-epoch curves. :func:`run_all` submits every (setting, seed) pair that is not yet in the results JSONL to one
 ga_tune executor at once, so the seeds run in parallel (2 processes here, a Dask cluster for the full protocol),
-and appends each finished run to the JSONL as it arrives: a rerun skips the finished pairs.
+and appends each finished run to the JSONL as it arrives: a rerun skips the finished pairs. A run checkpoints
+itself between epochs (every 5 minutes, under ``<results folder>/checkpoints/``), so a killed run resumes after its
+last saved epoch; the checkpoint is deleted once the run's line is in the JSONL.
 
 The scripts live outside the installed packages; they import this module as ``common`` with their own folder on
 ``sys.path`` (an installed dependency already owns the name ``benchmarks``). Dask workers of a cluster need the
@@ -19,9 +21,11 @@ import copy
 import hashlib
 import json
 import math
+import re
+import shutil
 import sys
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -63,6 +67,9 @@ PRELOAD = (
 
 # rl-zoo3 keys that describe the schedule or the env, not the model: the RunSpec's schedule replaces them
 _SCHEDULE_KEYS = {"n_timesteps", "policy", "n_envs", "train_freq", "gradient_steps", "normalize", "replay_buffer_class"}
+
+# RunSpec fields that say where and how often a run checkpoints, not what it computes: not part of its key
+_CHECKPOINT_FIELDS = ("checkpoint_dir", "checkpoint_interval")
 
 
 class UsageError(Exception):
@@ -128,6 +135,9 @@ class RunSpec:
         +-5 clip; ``("observation",)`` leaves the goals raw
     :param normalize: wrap the training env in :class:`~sb3_aacher.common.normalize.GoalVecNormalize` (rl-zoo3's
         Fetch configurations for TQC do not normalise)
+    :param checkpoint_dir: where the run checkpoints itself between epochs and resumes from (one folder per
+        seed in it, :meth:`checkpoint_path`); ``None``: no checkpoints
+    :param checkpoint_interval: seconds of training between two checkpoints
     """
 
     setting: str
@@ -142,6 +152,8 @@ class RunSpec:
     action_noise: float | None = None
     norm_obs_keys: tuple[str, ...] | None = None
     normalize: bool = True
+    checkpoint_dir: str | None = None
+    checkpoint_interval: float = 300.0
 
     def __post_init__(self) -> None:
         if self.algo not in ALGORITHMS:
@@ -151,12 +163,22 @@ class RunSpec:
     def config_hash(self) -> str:
         """A short hash of everything but the setting's name: a changed schedule is a different run."""
         # Fields added later are hashed only away from their defaults, so that older results keep their keys.
-        config = {k: v for k, v in asdict(self).items() if k != "setting" and (k, v) != ("normalize", True)}
+        config = {k: v for k, v in self.record().items() if k != "setting" and (k, v) != ("normalize", True)}
         return hashlib.sha1(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()[:10]
 
     def key(self, seed: int) -> str:
         """The resume key of this spec with ``seed``."""
         return f"{self.setting}|{self.env_id}|{self.config_hash}|{seed}"
+
+    def record(self) -> dict[str, Any]:
+        """The fields that define what the run computes, as the results JSONL keeps them."""
+        return {k: v for k, v in asdict(self).items() if k not in _CHECKPOINT_FIELDS}
+
+    def checkpoint_path(self, seed: int) -> Path | None:
+        """The checkpoint folder of the run with ``seed`` (``None`` without a ``checkpoint_dir``)."""
+        if self.checkpoint_dir is None:
+            return None
+        return Path(self.checkpoint_dir) / re.sub(r"[^A-Za-z0-9.+-]+", "_", self.key(seed))
 
     def _model(self, env: Any, seed: int) -> Any:
         from stable_baselines3 import A2C, DDPG, PPO, HerReplayBuffer
@@ -204,7 +226,14 @@ class RunSpec:
             def reached(history: list) -> bool:
                 return threshold is not None and history[-1].success_rate >= threshold
 
-            history = train_epochs(model, eval_env, schedule, stop=reached)
+            history = train_epochs(
+                model,
+                eval_env,
+                schedule,
+                stop=reached,
+                checkpoint=self.checkpoint_path(seed),
+                checkpoint_interval=self.checkpoint_interval,
+            )
             curves = history_curves(history)
             success = curves["success"]
             metrics: dict[str, Any] = {
@@ -253,13 +282,17 @@ def run_all(
 
     All missing pairs are submitted to one executor at once, so seeds and settings run in parallel on its workers.
     Each finished run is appended to ``results`` (JSONL) as soon as it arrives; a failed run is recorded with its
-    error and retried by the next call.
+    error and retried by the next call. Every run checkpoints under ``<results folder>/checkpoints/`` (a spec's own
+    ``checkpoint_dir`` wins), so a run killed with this call resumes with the next; a finished run's checkpoint is
+    deleted once its line is written.
     """
     from tqdm import tqdm
 
     from ga_tune.executors import EvalTask, make_executor
 
     results.parent.mkdir(parents=True, exist_ok=True)
+    checkpoints = str(results.parent / "checkpoints")
+    specs = [spec if spec.checkpoint_dir else replace(spec, checkpoint_dir=checkpoints) for spec in specs]
     wanted = {spec.key(seed): (spec, seed) for spec in specs for seed in seeds}
     done = {r["key"]: r for r in load_records(results) if r["status"] == "ok" and r["key"] in wanted}
     todo = [(key, *pair) for key, pair in wanted.items() if key not in done]
@@ -276,7 +309,7 @@ def run_all(
                         "env": spec.env_id,
                         "seed": seed,
                         "n_envs": spec.n_envs,
-                        "spec": asdict(spec),
+                        "spec": spec.record(),
                         "status": result.status,
                         "error": result.error,
                         "wall_time": result.wall_time,
@@ -287,6 +320,7 @@ def run_all(
                     f.flush()
                     if result.status == "ok":
                         done[key] = record
+                        shutil.rmtree(spec.checkpoint_path(seed), ignore_errors=True)
                     else:
                         tqdm.write(f"{spec.setting} on {spec.env_id}, seed {seed}: {result.status}: {result.error}")
                     bar.update()

@@ -1,0 +1,162 @@
+"""Checkpoints of an epoch-by-epoch training run, so that a killed run resumes after its last saved epoch.
+
+A checkpoint is a folder holding the model's weights and optimiser states, its replay buffer (the filled part
+only: SB3 allocates the whole capacity up front, 0.5 GB for FetchPush's 10^6 transitions), its ``VecNormalize``
+statistics, and the run's epoch records. A save writes each file under a new name, and then replaces
+``state.json``, which names them, in one atomic rename; the previous files are deleted only after that. A kill at any
+moment therefore leaves either the previous checkpoint or the new one, never a mix.
+
+Resuming loads all of that into the caller's freshly built model, so training goes on with the same weights, data
+and counters. The envs start new episodes and the random streams are not restored, so the continuation is not
+bit-identical to an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3 import HerReplayBuffer
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+STATE_FILE = "state.json"
+
+# The model's counters that ``set_parameters`` does not restore.
+_COUNTERS = ("num_timesteps", "_episode_num", "_n_updates")
+
+
+def _replace_atomically(path: Path, write: Any) -> None:
+    """Write ``path`` through ``write(file)`` into a temporary file, flush it to disk and rename it into place."""
+    temporary = path.with_name(path.name + ".tmp")
+    with open(temporary, "wb") as f:
+        write(f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(temporary, path)
+
+
+def _per_transition(buffer: ReplayBuffer) -> list[str]:
+    """The buffer's attributes that hold one row per transition: arrays, or dicts of arrays, of ``buffer_size`` rows."""
+
+    def rows(value: Any) -> bool:
+        return isinstance(value, np.ndarray) and value.shape[:1] == (buffer.buffer_size,)
+
+    return [
+        name
+        for name, value in vars(buffer).items()
+        if rows(value) or (isinstance(value, dict) and value and all(map(rows, value.values())))
+    ]
+
+
+def _trimmed(buffer: ReplayBuffer) -> tuple[ReplayBuffer, list[str]]:
+    """A shallow copy of ``buffer`` with its per-transition arrays cut to the filled rows, and their names."""
+    if buffer.full:
+        return buffer, []
+    names = _per_transition(buffer)
+    trimmed = copy.copy(buffer)  # HerReplayBuffer's copy drops its env, as its pickle does
+    for name in names:
+        value = getattr(buffer, name)
+        cut = {k: v[: buffer.pos] for k, v in value.items()} if isinstance(value, dict) else value[: buffer.pos]
+        setattr(trimmed, name, cut)
+    return trimmed, names
+
+
+def _padded(buffer: ReplayBuffer, names: list[str]) -> ReplayBuffer:
+    """``buffer`` with the arrays ``names`` grown back to ``buffer_size`` rows (zeros after the filled ones)."""
+
+    def grow(value: np.ndarray) -> np.ndarray:
+        full = np.zeros((buffer.buffer_size, *value.shape[1:]), dtype=value.dtype)
+        full[: len(value)] = value
+        return full
+
+    for name in names:
+        value = getattr(buffer, name)
+        setattr(buffer, name, {k: grow(v) for k, v in value.items()} if isinstance(value, dict) else grow(value))
+    return buffer
+
+
+def save_checkpoint(folder: str | Path, model: BaseAlgorithm, records: list[dict], schedule: dict) -> None:
+    """Save ``model`` after ``len(records)`` epochs of ``schedule`` into ``folder`` (created if needed).
+
+    :param folder: the checkpoint folder of this run
+    :param model: the model being trained, with its env
+    :param records: the epoch records so far, as JSON-ready dicts
+    :param schedule: the run's epoch schedule, as a dict: a resume under another schedule is refused
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    tag = len(records)
+    files = {"parameters": f"parameters-{tag}.pt"}
+    _replace_atomically(folder / files["parameters"], lambda f: th.save(model.get_parameters(), f))
+    if isinstance(model, OffPolicyAlgorithm) and model.replay_buffer is not None:
+        files["replay_buffer"] = f"replay_buffer-{tag}.pkl"
+        payload = _trimmed(model.replay_buffer)
+        _replace_atomically(folder / files["replay_buffer"], lambda f: pickle.dump(payload, f, protocol=5))
+    normalize = model.get_vec_normalize_env()
+    if normalize is not None:
+        files["normalize"] = f"normalize-{tag}.pkl"
+        statistics = {"obs_rms": normalize.obs_rms, "ret_rms": normalize.ret_rms}
+        _replace_atomically(folder / files["normalize"], lambda f: pickle.dump(statistics, f))
+    state = {
+        "schedule": schedule,
+        "records": records,
+        "counters": {name: int(getattr(model, name)) for name in _COUNTERS},
+        "files": files,
+    }
+    _replace_atomically(folder / STATE_FILE, lambda f: f.write(json.dumps(state, indent=1).encode()))
+    for path in folder.iterdir():
+        if path.name != STATE_FILE and path.name not in files.values():
+            path.unlink()
+
+
+def load_checkpoint(folder: str | Path, model: BaseAlgorithm, schedule: dict) -> list[dict]:
+    """Load the checkpoint in ``folder`` into ``model`` and :return: its epoch records (``[]`` if there is none).
+
+    :param folder: the checkpoint folder of this run
+    :param model: a freshly built model of the same configuration, with its env
+    :param schedule: the epoch schedule of the run to resume, as a dict; it must be the checkpoint's
+    :raises ValueError: if the checkpoint is unreadable, or was saved under another schedule
+    """
+    folder = Path(folder)
+    state_path = folder / STATE_FILE
+    if not state_path.exists():
+        return []
+    try:
+        state = json.loads(state_path.read_text())
+        files = state["files"]
+        if state["schedule"] != schedule:
+            raise ValueError(f"it was saved under the schedule {state['schedule']}, not {schedule}")
+        model.set_parameters(th.load(folder / files["parameters"], weights_only=True), exact_match=True)
+        if "replay_buffer" in files:
+            with open(folder / files["replay_buffer"], "rb") as f:
+                payload = pickle.load(f)
+            # A buffer pickled whole (SB3's save_replay_buffer) loads as well.
+            buffer = payload if isinstance(payload, ReplayBuffer) else _padded(*payload)
+            if buffer.buffer_size != model.replay_buffer.buffer_size:
+                raise ValueError(f"its replay buffer holds {buffer.buffer_size} transitions, the model's {model.buffer_size}")
+            if isinstance(buffer, HerReplayBuffer):
+                buffer.set_env(model.get_env())
+            buffer.device = model.device
+            model.replay_buffer = buffer
+        normalize = model.get_vec_normalize_env()
+        if ("normalize" in files) != (normalize is not None):
+            raise ValueError("its env normalisation does not match the model's env")
+        if normalize is not None:
+            with open(folder / files["normalize"], "rb") as f:
+                statistics = pickle.load(f)
+            normalize.obs_rms, normalize.ret_rms = statistics["obs_rms"], statistics["ret_rms"]
+        for name, value in state["counters"].items():
+            setattr(model, name, value)
+        return list(state["records"])
+    except (OSError, KeyError, TypeError, ValueError, RuntimeError, pickle.UnpicklingError, EOFError) as error:
+        raise ValueError(
+            f"cannot resume from the checkpoint {folder}: {error}. Delete that folder to start the run afresh."
+        ) from error
