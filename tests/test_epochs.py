@@ -126,6 +126,8 @@ def same(a, b) -> bool:
 
 def test_a_checkpointed_run_resumes_after_its_last_saved_epoch(tmp_path):
     folder = tmp_path / "run"
+    folder.mkdir()
+    (folder / "notes.txt").write_text("mine")  # a save deletes only its own earlier files
     schedule = EpochSchedule(n_epochs=3, n_cycles=1, n_batches=2, n_test_episodes=1)
     first = ddpg(n_envs=1, batch_size=32)
     # The run is "killed" after its second epoch: stop there.
@@ -139,6 +141,7 @@ def test_a_checkpointed_run_resumes_after_its_last_saved_epoch(tmp_path):
     )
     assert sorted(p.name for p in folder.iterdir()) == [
         "normalize-2.pkl",
+        "notes.txt",
         "parameters-2.pt",
         "replay_buffer-2.pkl",
         "state.json",

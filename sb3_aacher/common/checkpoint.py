@@ -17,6 +17,7 @@ import copy
 import json
 import os
 import pickle
+import re
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +29,9 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 STATE_FILE = "state.json"
+
+# The files a save writes (and their temporaries): the only ones it ever deletes, whatever else the folder holds.
+_SAVED_FILE = re.compile(r"(parameters|replay_buffer|normalize)-\d+\.(pt|pkl)(\.tmp)?")
 
 # The model's counters that ``set_parameters`` does not restore.
 _COUNTERS = ("num_timesteps", "_episode_num", "_n_updates")
@@ -113,7 +117,7 @@ def save_checkpoint(folder: str | Path, model: BaseAlgorithm, records: list[dict
     }
     _replace_atomically(folder / STATE_FILE, lambda f: f.write(json.dumps(state, indent=1).encode()))
     for path in folder.iterdir():
-        if path.name != STATE_FILE and path.name not in files.values():
+        if _SAVED_FILE.fullmatch(path.name) and path.name not in files.values():
             path.unlink()
 
 
