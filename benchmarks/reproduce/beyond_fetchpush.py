@@ -81,6 +81,9 @@ CANDIDATES: dict[str, tuple[str, dict, float]] = {
         {**A1C1, "batch_size": 2048, "policy_kwargs": {"net_arch": [256, 256, 256], "layer_norm": True}},
         0.4,
     ),
+    # the GA's tau 0.516 (polyak 0.484) makes the target follow the critic closely; baselines' 0.05 is slower
+    "AACHER A1C1 GA B2048 UTD0.4 tau0.05": ("ddpg_her_ga.yml", {**A1C1, "batch_size": 2048, "tau": 0.05}, 0.4),
+    "AACHER A1C2 GA B2048 UTD0.4": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 2, "batch_size": 2048}, 0.4),
 }
 REFERENCES = ("DDPG+HER (rl-zoo)", "TQC+HER (rl-zoo)")
 SETTINGS = (*CANDIDATES, *REFERENCES)
