@@ -75,4 +75,4 @@ def test_a_run_whose_every_candidate_fails_exits_1_naming_the_first_error(tmp_pa
     assert error.startswith("ga-tune: error: all ") and "the first with: KeyError: 'learning_rte'" in error
     assert str(tmp_path / "run" / "journal.jsonl") in error and "\n" not in error
     assert not (tmp_path / "run" / "best.yaml").exists()
-    assert main(["resume", str(tmp_path / "run"), "--no-progress"]) == 1  # nothing to resume into: same verdict
+    assert main(["resume", str(tmp_path / "run"), "--no-progress"]) == 1  # its resume finds the same failures
