@@ -154,7 +154,7 @@ def run_ga(args: argparse.Namespace, data: Path, out: Path) -> list[dict]:
     if args.fresh_ga and out.exists():
         shutil.rmtree(out)
     if (out / "checkpoint.json").exists():
-        argv = ["resume", str(out), "--workers", str(args.workers)]
+        argv = ["resume", str(out), "--workers", str(args.workers), "--no-report"]  # as the fresh run below
     else:
         argv = ["--target", "limo", "--sequences", *[str(data / name) for name, _, _ in TUNING]]
         argv += ["--max-frames", str(args.tune_frames), "--lengths", "50", "100", "--mode", "steady-state"]
