@@ -193,8 +193,8 @@ def train_epochs(
     :param stop: called with the history after each epoch; ``True`` ends training (e.g. the target was reached)
     :param checkpoint: a folder to save the run in between epochs and to resume it from; ``None``: no checkpoints.
         A resumed run returns the saved epochs' records too, and its ``wall_time`` counts on from theirs
-    :param checkpoint_interval: seconds of training between two saves (0: after every epoch). A save copies the
-        whole replay buffer, so saving after every short epoch would slow training
+    :param checkpoint_interval: seconds of training between two saves (0: after every epoch). A save writes the
+        filled part of the replay buffer, so saving after every short epoch would slow training
     """
     env = model.get_env()
     if env is None:
