@@ -9,6 +9,7 @@ rl-zoo3 has no plugin mechanism: its scripts look algorithms up in ``rl_zoo3.uti
 registers the Fetch and Aubo env ids, then hands the command line to ``rl_zoo3.cli`` unchanged, so every rl-zoo3 flag works::
 
     aacher-zoo train --algo aacher --env FetchPush-v4 -conf zoo_configs/aacher.yml --gym-packages aubo_envs
+    aacher-zoo train --algo aacher --env FetchPush-v4   # -conf defaults to the project's zoo_configs/aacher.yml
     aacher-zoo train --algo aacher --variant A20C20 --env FetchPush-v4 -conf zoo_configs/aacher.yml
     aacher-zoo enjoy --algo aacher --env FetchPush-v4 -f logs/
 
@@ -24,8 +25,13 @@ from __future__ import annotations
 
 import re
 import sys
+from pathlib import Path
 
 VARIANT = re.compile(r"^A(\d+)C(\d+)$")
+#: the project's configs: present in a checkout or an editable install; a wheel does not ship them
+ZOO_CONFIGS = Path(__file__).resolve().parents[1] / "zoo_configs"
+#: what ``train --algo X`` without ``-conf`` trains with (rl-zoo3 would look in its own folder, which has neither)
+DEFAULT_CONFIGS = {"aacher": "aacher.yml", "ddpg_her": "ddpg_her.yml"}
 
 
 def register_algorithms() -> None:
@@ -75,6 +81,25 @@ def expand_variant(argv: list[str]) -> list[str]:
     return [*rest, "-params", *pairs]
 
 
+def add_default_config(argv: list[str]) -> list[str]:
+    """Add ``-conf zoo_configs/<algo>.yml`` to ``train --algo aacher|ddpg_her`` when no config file is given."""
+    given = any(arg in ("-conf", "--conf-file") or arg.startswith("--conf-file=") for arg in argv)
+    if not argv or argv[0] != "train" or given:
+        return list(argv)
+    algo = next((arg.split("=", 1)[1] for arg in argv if arg.startswith("--algo=")), None)
+    if algo is None and "--algo" in argv[:-1]:
+        algo = argv[argv.index("--algo") + 1]
+    if algo not in DEFAULT_CONFIGS:
+        return list(argv)
+    path = ZOO_CONFIGS / DEFAULT_CONFIGS[algo]
+    if not path.is_file():
+        raise ValueError(
+            f"--algo {algo} needs a config file and {path} does not exist (an installed wheel ships no zoo_configs/); "
+            f"pass -conf path/to/{DEFAULT_CONFIGS[algo]} from the project's zoo_configs/ folder"
+        )
+    return [*argv, "-conf", str(path)]
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
@@ -86,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         print(__doc__)
         return 0
     try:
-        argv = expand_variant(argv)
+        argv = add_default_config(expand_variant(argv))
     except ValueError as exc:
         print(f"aacher-zoo: {exc}", file=sys.stderr)
         return 2

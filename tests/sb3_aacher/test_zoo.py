@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from sb3_aacher import AACHER
+from sb3_aacher import AACHER, zoo
 from sb3_aacher.presets import BaselinesDDPG
-from sb3_aacher.zoo import expand_variant
+from sb3_aacher.zoo import add_default_config, expand_variant
 
 CONFIGS = Path(__file__).resolve().parents[2] / "zoo_configs"
 # Keys rl-zoo3 consumes itself rather than passing to the algorithm.
@@ -43,7 +43,12 @@ def _accepted_keywords(cls) -> set[str]:
 
 
 @pytest.mark.parametrize(
-    "name,algo", [("aacher.yml", AACHER), ("ddpg_her.yml", BaselinesDDPG), ("ddpg_her_ga.yml", BaselinesDDPG)]
+    "name,algo",
+    [
+        ("aacher.yml", AACHER),
+        ("ddpg_her.yml", BaselinesDDPG),
+        ("ddpg_her_ga.yml", BaselinesDDPG),
+    ],
 )
 def test_configs_name_only_real_keywords_and_registered_envs(name, algo):
     import gymnasium as gym
@@ -109,3 +114,16 @@ def test_ga_best_yaml_trains_directly_with_rl_zoo(tmp_path):
 def test_bad_variant_exits_2():
     run = subprocess.run([sys.executable, "-m", "sb3_aacher.zoo", "train", "--variant", "B2"], capture_output=True, text=True)
     assert run.returncode == 2 and "must look like A10C10" in run.stderr
+
+
+def test_train_without_conf_uses_the_projects_config_or_says_where_it_is(tmp_path, monkeypatch):
+    argv = ["train", "--algo", "aacher", "--env", "FetchPush-v4"]
+    assert add_default_config(argv) == [*argv, "-conf", str(CONFIGS / "aacher.yml")]
+    assert add_default_config(["train", "--algo=ddpg_her"])[-1] == str(CONFIGS / "ddpg_her.yml")
+    given = ([*argv, "-conf", "mine.yml"], [*argv, "--conf-file=mine.yml"])
+    for unchanged in (*given, ["train", "--algo", "ppo"], ["enjoy", "--algo", "aacher"]):
+        assert add_default_config(unchanged) == unchanged
+    monkeypatch.setattr(zoo, "ZOO_CONFIGS", tmp_path)  # as in a wheel install, which ships no zoo_configs/
+    with pytest.raises(ValueError, match="pass -conf path/to/aacher.yml"):
+        add_default_config(argv)
+    assert zoo.main(argv) == 2
