@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 pytest.importorskip("gymnasium_robotics")
 REPRODUCE = Path(__file__).resolve().parents[1] / "benchmarks" / "reproduce"
@@ -115,6 +116,23 @@ def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
     assert f"| {best:.2f} | {final:.2f} |" in page  # the best test and the final success, side by side
     assert main_guard(beyond.main, [*argv[:-2], "--page", str(tmp_path / "p.md"), "--epoch-steps", "150"]) == 2
     assert main_guard(beyond.main, ["--settings", "SAC", "--out", str(tmp_path)]) == 2
+
+
+def test_the_tuned_fetchpush_config_is_the_beyond_page_candidate_it_cites() -> None:
+    """zoo_configs/aacher_tuned.yml's FetchPush-v4 trains what the results page measured, schedule included."""
+    import argparse
+
+    import beyond_fetchpush as beyond
+    from common import zoo_gradient_steps, zoo_hyperparams
+
+    args = argparse.Namespace(epoch_steps=2000, max_steps=100_000, test_episodes=50, final_episodes=100)
+    candidate = "AACHER A1C1 GA B2048 UTD0.4"
+    measured = beyond.build_spec(candidate, args)
+    assert zoo_hyperparams("aacher_tuned.yml", beyond.ENV_ID) == measured.hyperparams
+    assert zoo_gradient_steps("aacher_tuned.yml", beyond.ENV_ID) == measured.schedule["n_batches"]
+    tuned = REPRODUCE.parents[1] / "zoo_configs" / "aacher_tuned.yml"
+    assert yaml.safe_load(tuned.read_text())[beyond.ENV_ID]["train_freq"] == [beyond.STEPS_PER_CYCLE, "step"]
+    assert f'"{candidate}"' in tuned.read_text()  # the comment cites the page's row it comes from
 
 
 def test_table_4_1_mpi_batch_scales_the_batch_by_the_workers_and_gets_its_own_row(tmp_path: Path) -> None:

@@ -46,6 +46,7 @@ def _accepted_keywords(cls) -> set[str]:
     "name,algo",
     [
         ("aacher.yml", AACHER),
+        ("aacher_tuned.yml", AACHER),
         ("ddpg_her.yml", BaselinesDDPG),
         ("ddpg_her_ga.yml", BaselinesDDPG),
     ],
