@@ -7,9 +7,9 @@
 # Within 100,000 env steps (one env) its 3 seeds reached best test successes of 0.76, 0.56 and 0.18 (final 0.53, 0.60
 # and 0.12 over 100 episodes; do-nothing floor 0.05). The paper's AACHER values stayed at the floor: with 2 actors
 # and 5 critics at UTD 1 they reached 0.16 within the same 100k, and the paper's A10C10 schedule ended at 0.06 after
-# 225,000 (docs/results/table_4_1.md). With these
-# values, two critics, a slower target (tau 0.05) and layer norm were all worse on seed 0, so D = P = 1 here, i.e.
-# baselines' DDPG+HER run through AACHER. It does not reach the issue's 0.85 within 100k.
+# 225,000 (docs/results/table_4_1.md). With these values on seed 0, a slower target (tau 0.05) and layer norm were
+# worse, and two critics left the floor about 30,000 env steps later for the same final success (0.54), so D = P = 1
+# here, i.e. baselines' DDPG+HER run through AACHER. It does not reach the issue's 0.85 within 100k.
 
 FetchPush-v4:
   n_timesteps: 100000
