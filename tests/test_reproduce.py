@@ -175,3 +175,6 @@ def test_table_3_2_ddpg_her_is_baselines_and_mpi_batch_is_its_own_setting() -> N
     assert table_3_2.epoch_shape(vars(mpi), {}) == "4 x 50 cycles x 40 grad of 1,024"
     ddpg = table_3_2.build_specs("DDPG", "FetchPush-v4", argparse.Namespace(**{**vars(args), "mpi_batch": True}))
     assert (ddpg.algo, ddpg.her, ddpg.hyperparams["batch_size"]) == ("ddpg", False, 1024)
+    # The paper's door epochs were 20 episodes (10 cycles), not baselines' 50 cycles of a non-reach task.
+    door = table_3_2.build_specs("DDPG+HER", "DoorOpening-v0", args)
+    assert (door.schedule["n_cycles"], plain.schedule["n_cycles"]) == (10, 50)

@@ -12,8 +12,8 @@ Settings (``--settings``):
 - ``PPO``, ``A2C``: SB3's defaults; one epoch is as many env steps as an off-policy epoch (SB3 rounds up to whole
   rollouts: PPO's are 2048 steps, so its epochs are longer; the env-step column is exact)
 
-An off-policy epoch is baselines': ``n_cycles`` (10 for the reach tasks, 50 otherwise) x [2 episodes per worker, then
-40 gradient steps], then 10 deterministic test episodes. A run stops at its first epoch with a test success rate
+An off-policy epoch is baselines': ``n_cycles`` (10 for the reach tasks and, as the paper's counts show, DoorOpening;
+50 otherwise) x [2 episodes per worker, then 40 gradient steps], then 10 deterministic test episodes. A run stops at its first epoch with a test success rate
 >= 0.85 (that epoch is the table's number) or after ``--epochs``. Env steps and episodes count all ``--n-envs``
 workers. Results go to ``<out>/table_3_2.jsonl`` (a rerun resumes), the page to ``--page`` with plots beside it in
 ``img/repro_table_3_2_<env>.png``.
@@ -107,6 +107,11 @@ PAPER = {
 }
 
 
+#: cycles per epoch where the paper's counts differ from baselines' default (10 for reach tasks, 50 otherwise): its
+#: DoorOpening epochs were 960 episodes / 47 epochs, about 20 episodes, i.e. 10 cycles of 2
+PAPER_N_CYCLES = {"DoorOpening-v0": 10}
+
+
 def paper_row(setting: str, env_id: str) -> tuple | None:
     """The paper's numbers for ``setting`` on ``env_id`` (both Aubo variants against the one AuboReach column)."""
     column = "AuboReach" if env_id.startswith("AuboReach") else env_id
@@ -119,7 +124,7 @@ def build_specs(setting: str, env_id: str, args: argparse.Namespace) -> RunSpec:
 
     schedule = {
         "n_epochs": args.epochs,
-        "n_cycles": args.n_cycles or default_n_cycles(env_id),
+        "n_cycles": args.n_cycles or PAPER_N_CYCLES.get(env_id) or default_n_cycles(env_id),
         "episodes_per_cycle": 2,
         "n_batches": args.n_batches if args.n_batches is not None else zoo_gradient_steps("ddpg_her.yml", env_id),
         "n_test_episodes": 10,
@@ -249,7 +254,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     )
     parser.add_argument("--settings", default="DDPG+HER,GA+DDPG+HER", help=f"comma-separated, of {', '.join(SETTINGS)}")
     parser.add_argument("--n-envs", type=int, default=1, help="training workers per run (default 1)")
-    parser.add_argument("--n-cycles", type=int, default=None, help="cycles per epoch (default: 10 for reach tasks, else 50)")
+    parser.add_argument(
+        "--n-cycles", type=int, default=None, help="cycles per epoch (default: 10 for reach tasks and DoorOpening, else 50)"
+    )
     parser.add_argument("--n-batches", type=int, default=None, help="gradient steps per cycle (default: the yml's, 40)")
     parser.add_argument(
         "--raw-goals",
