@@ -9,7 +9,7 @@ rl-zoo3 has no plugin mechanism: its scripts look algorithms up in ``rl_zoo3.uti
 registers the Fetch and Aubo env ids, then hands the command line to ``rl_zoo3.cli`` unchanged, so every rl-zoo3 flag works::
 
     aacher-zoo train --algo aacher --env FetchPush-v4 -conf zoo_configs/aacher.yml --gym-packages aubo_envs
-    aacher-zoo train --algo aacher --env FetchPush-v4   # -conf defaults to the project's zoo_configs/aacher.yml
+    aacher-zoo train --algo aacher --env FetchPush-v4   # -conf defaults to the shipped zoo_configs/aacher.yml
     aacher-zoo train --algo aacher --variant A20C20 --env FetchPush-v4 -conf zoo_configs/aacher.yml
     aacher-zoo enjoy --algo aacher --env FetchPush-v4 -f logs/
 
@@ -28,8 +28,15 @@ import sys
 from pathlib import Path
 
 VARIANT = re.compile(r"^A(\d+)C(\d+)$")
-#: the project's configs: present in a checkout or an editable install; a wheel does not ship them
-ZOO_CONFIGS = Path(__file__).resolve().parents[1] / "zoo_configs"
+
+
+def _shipped_configs() -> Path:
+    """The project's ``zoo_configs/``: inside the package in a wheel (``sb3_aacher.zoo_configs``), beside it in a checkout."""
+    installed = Path(__file__).resolve().parent / "zoo_configs"
+    return installed if installed.is_dir() else Path(__file__).resolve().parents[1] / "zoo_configs"
+
+
+ZOO_CONFIGS = _shipped_configs()
 #: what ``train --algo X`` without ``-conf`` trains with (rl-zoo3 would look in its own folder, which has neither)
 DEFAULT_CONFIGS = {"aacher": "aacher.yml", "ddpg_her": "ddpg_her.yml"}
 
@@ -94,7 +101,7 @@ def add_default_config(argv: list[str]) -> list[str]:
     path = ZOO_CONFIGS / DEFAULT_CONFIGS[algo]
     if not path.is_file():
         raise ValueError(
-            f"--algo {algo} needs a config file and {path} does not exist (an installed wheel ships no zoo_configs/); "
+            f"--algo {algo} needs a config file and {path} does not exist (this install lacks the shipped zoo_configs/); "
             f"pass -conf path/to/{DEFAULT_CONFIGS[algo]} from the project's zoo_configs/ folder"
         )
     return [*argv, "-conf", str(path)]

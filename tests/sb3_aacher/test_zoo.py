@@ -124,7 +124,7 @@ def test_train_without_conf_uses_the_projects_config_or_says_where_it_is(tmp_pat
     given = ([*argv, "-conf", "mine.yml"], [*argv, "--conf-file=mine.yml"])
     for unchanged in (*given, ["train", "--algo", "ppo"], ["enjoy", "--algo", "aacher"]):
         assert add_default_config(unchanged) == unchanged
-    monkeypatch.setattr(zoo, "ZOO_CONFIGS", tmp_path)  # as in a wheel install, which ships no zoo_configs/
+    monkeypatch.setattr(zoo, "ZOO_CONFIGS", tmp_path)  # an install without the shipped configs
     with pytest.raises(ValueError, match="pass -conf path/to/aacher.yml"):
         add_default_config(argv)
     assert zoo.main(argv) == 2
