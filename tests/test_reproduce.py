@@ -123,16 +123,16 @@ def test_the_tuned_fetchpush_config_is_the_beyond_page_candidate_it_cites() -> N
     import argparse
 
     import beyond_fetchpush as beyond
-    from common import zoo_gradient_steps, zoo_hyperparams
+    from common import ZOO_CONFIGS, zoo_gradient_steps, zoo_hyperparams
 
     args = argparse.Namespace(epoch_steps=2000, max_steps=100_000, test_episodes=50, final_episodes=100)
     candidate = "AACHER A1C1 GA B2048 UTD0.4"
     measured = beyond.build_spec(candidate, args)
     assert zoo_hyperparams("aacher_tuned.yml", beyond.ENV_ID) == measured.hyperparams
     assert zoo_gradient_steps("aacher_tuned.yml", beyond.ENV_ID) == measured.schedule["n_batches"]
-    tuned = REPRODUCE.parents[1] / "zoo_configs" / "aacher_tuned.yml"
-    assert yaml.safe_load(tuned.read_text())[beyond.ENV_ID]["train_freq"] == [beyond.STEPS_PER_CYCLE, "step"]
-    assert f'"{candidate}"' in tuned.read_text()  # the comment cites the page's row it comes from
+    tuned = (ZOO_CONFIGS / "aacher_tuned.yml").read_text()
+    assert yaml.safe_load(tuned)[beyond.ENV_ID]["train_freq"] == [beyond.STEPS_PER_CYCLE, "step"]
+    assert f'"{candidate}"' in tuned  # the comment cites the page's row it comes from
 
 
 def test_table_4_1_mpi_batch_scales_the_batch_by_the_workers_and_gets_its_own_row(tmp_path: Path) -> None:
