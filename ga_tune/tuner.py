@@ -78,6 +78,8 @@ def resolve(config: TuneConfig) -> tuple[TargetSpec, Target, SearchSpace, dict[s
             space = spec.default_space(**options)
         else:
             raise ConfigError(f"target {spec.name!r} has no default search space; give one with --space FILE")
+        if spec.check_space is not None:
+            spec.check_space(space, **options)
         if config.bits is not None:
             space = space.with_bits(config.bits)
     except ConfigError:

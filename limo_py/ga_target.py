@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from ga_tune.space import FloatGene, IntGene, SearchSpace
-from ga_tune.targets.base import TargetSpec
+from ga_tune.targets.base import TargetSpec, require_known_genes
 from limo_py.cli import parse_overrides
 from limo_py.config import LimoConfig
 from limo_py.metrics import KITTI_LENGTHS, trajectory_distances
@@ -176,5 +176,6 @@ TARGET = TargetSpec(
     make=_make,
     add_arguments=_add_arguments,
     default_space=default_space,
+    check_space=lambda space, **options: require_known_genes(space, [f.name for f in dataclasses.fields(LimoConfig)], "limo"),
     preload=("cv2", "scipy.optimize", "limo_py.pipeline"),
 )

@@ -42,9 +42,11 @@ other targets. ``ga_tune`` never imports the providing package itself.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+from ga_tune.errors import ConfigError
 
 if TYPE_CHECKING:
     from ga_tune.space import SearchSpace
@@ -71,6 +73,9 @@ class TargetSpec:
         a default and a help text); ``None`` when it has none
     :param default_space: ``default_space(**options) -> SearchSpace``, the genes searched unless the user passes
         ``--space FILE``; ``None`` makes ``--space`` required
+    :param check_space: ``check_space(space, **options)`` raises a :class:`~ga_tune.errors.ConfigError` for a search
+        space the target cannot use, before any evaluation: a misspelt gene would otherwise leave its hyperparameter
+        at the default, unnoticed (see :func:`require_known_genes`); ``None`` accepts any space
     :param preload: modules the local worker server imports once, so that each isolated evaluation does not pay
         for importing them again (e.g. ``("torch", "stable_baselines3")``); missing ones are skipped
     """
@@ -80,6 +85,7 @@ class TargetSpec:
     make: Callable[..., Target]
     add_arguments: Callable[[Any], None] | None = None
     default_space: Callable[..., SearchSpace] | None = None
+    check_space: Callable[..., None] | None = None
     preload: tuple[str, ...] = field(default=())
 
     def __post_init__(self) -> None:
@@ -99,3 +105,13 @@ class TargetSpec:
     def option_defaults(self) -> dict[str, Any]:
         """``{dest: default}`` for every flag of this target."""
         return {a.dest: a.default for a in self.option_parser()._actions if a.dest != argparse.SUPPRESS}
+
+
+def require_known_genes(space: SearchSpace, known: Collection[str], target: str) -> None:
+    """Raise a :class:`~ga_tune.errors.ConfigError` naming every gene of ``space`` that is not in ``known``."""
+    unknown = [name for name in space.names if name not in known]
+    if unknown:
+        raise ConfigError(
+            f"genes {unknown} are not hyperparameters of target {target!r}; name the genes of --space after its "
+            f"hyperparameters: {', '.join(known)}"
+        )

@@ -4,8 +4,9 @@ The six genes of SPEC section 2, in chromosome order, each in [0, 1] with step 0
 ``polyak`` (baselines convention; SB3's ``tau = 1 - polyak``), ``gamma``, ``critic_lr``, ``actor_lr``,
 ``random_eps`` (probability of a uniformly random action) and ``noise_eps`` (std of the Gaussian action noise in the
 scaled action space). Genes left out of a user ``--space`` keep the baselines values
-(:data:`sb3_aacher.presets.BASELINES_DDPG_HER`). The model is :class:`sb3_aacher.presets.BaselinesDDPG`, which keeps
-separate actor and critic learning rates and has baselines' L2 penalty on actions and clipped target.
+(:data:`sb3_aacher.presets.BASELINES_DDPG_HER`), and a gene of another name is an error. The model is
+:class:`sb3_aacher.presets.BaselinesDDPG`, which keeps separate actor and critic learning rates and has baselines' L2
+penalty on actions and clipped target.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from __future__ import annotations
 from typing import Any
 
 from ga_tune.space import FloatGene, SearchSpace
-from ga_tune.targets.base import Params, TargetSpec
+from ga_tune.targets.base import Params, TargetSpec, require_known_genes
 from ga_tune.targets.rl import (
     RL_PRELOAD,
     RLSettings,
@@ -96,5 +97,6 @@ TARGET = TargetSpec(
     make=_make,
     add_arguments=add_rl_arguments,
     default_space=lambda **options: paper_space(),
+    check_space=lambda space, **options: require_known_genes(space, GENES, "ddpg_her"),
     preload=RL_PRELOAD + ("sb3_aacher.presets",),
 )

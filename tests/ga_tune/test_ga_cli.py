@@ -140,6 +140,39 @@ def test_bad_space_file_exits_2(tmp_path, capsys):
     assert code == 2 and "gene 'x': high - low = 1.0 is not a whole number of steps of 0.3" in err
 
 
+@pytest.mark.parametrize(
+    ("target", "space", "extra", "message"),
+    [
+        ("ddpg_her", "polyakk: {type: float, low: 0, high: 1, step: 0.1}", [], "genes ['polyakk'] are not hyperparameters of"),
+        ("ddpg_her", "n_actors: {type: int, low: 1, high: 4}", [], "genes ['n_actors'] are not hyperparameters of"),
+        ("aacher", "batch_size: {type: int, low: 0, high: 256}", [], "gene 'batch_size' (int, 0 to 256) must be an int gene"),
+        ("aacher", "layer_norm: {type: int, low: 0, high: 2}", [], "whose values are 0 or 1"),
+        ("aacher", "n_batches: {type: float, low: 0, high: 1, step: 0.5}", [], "gene 'n_batches' (float, 0.0 to 1.0)"),
+        ("aacher", "gamma: {type: float, low: 0.9, high: 1, step: 0.01}", ["--n-critics", "1:5"], "has no n_critics gene"),
+    ],
+)
+def test_a_space_the_rl_target_cannot_use_exits_2_before_any_evaluation(target, space, extra, message, tmp_path, capsys):
+    path = tmp_path / "space.yaml"
+    path.write_text(space + "\n")
+    out = tmp_path / "run"
+    argv = ["--target", target, "--env", "FetchReach-v4", "--space", str(path), "--out", str(out), "--no-progress", *extra]
+    code, err = run(argv, capsys)
+    assert code == 2 and message in err and len(err.splitlines()) == 1
+    assert not (out / "journal.jsonl").exists()
+
+
+def test_the_documented_beyond_search_space_is_one_the_aacher_target_accepts():
+    from pathlib import Path
+
+    from ga_tune.space import SearchSpace
+
+    text = (Path(__file__).parents[2] / "docs" / "ga_tune.md").read_text()
+    space = SearchSpace.from_dict(yaml.safe_load(text.split("# beyond_space.yaml\n", 1)[1].split("```", 1)[0]))
+    assert {"n_actors", "n_critics", "n_batches", "batch_size", "layer_norm", "clip_return"} <= set(space.names)
+    spec = registry.get_target("aacher")
+    spec.check_space(space, **{**spec.option_defaults(), "env": "FetchPush-v4"})  # raises if the docs drift
+
+
 def test_argparse_errors_exit_2(capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["--target", "python", "--executor", "gpu-cloud"])

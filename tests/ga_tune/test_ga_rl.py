@@ -106,6 +106,47 @@ def test_aacher_target_tunes_the_ensemble_size_when_given_a_range():
     assert (zoo["n_actors"], zoo["n_critics"], zoo["tau"], zoo["action_l2"]) == (2, 3, 0.05, 1.0)
 
 
+def test_aacher_target_genes_override_its_flags(monkeypatch):
+    """A --space may tune batch size, gradient steps per cycle, layer norm and the clipped target: the model gets them."""
+    import sb3_aacher
+
+    built, train_calls = [], []
+
+    class RecordingAACHER(sb3_aacher.AACHER):
+        def __init__(self, *args, **kwargs):
+            built.append(kwargs)
+            super().__init__(*args, **kwargs)
+
+        def train(self, gradient_steps, batch_size=100):
+            train_calls.append((gradient_steps, batch_size))
+            super().train(gradient_steps, batch_size)
+
+    monkeypatch.setattr(sb3_aacher, "AACHER", RecordingAACHER)
+    spec = get_target("aacher")
+    options = {**spec.option_defaults(), "env": "FetchReach-v4", "n_actors": "1:3", "n_critics": "2", "max_epochs": 1}
+    options.update(n_cycles=1, n_batches=5, n_test_episodes=1, buffer_size=5000, batch_size=64)
+    target = spec.make(**options)
+    params = {"gamma": 0.9, "n_actors": 3, "n_critics": 1, "batch_size": 32, "n_batches": 3, "layer_norm": 1, "clip_return": 1}
+    fitness, metrics = target(params, seed=0)
+    assert metrics["epochs_run"] == 1 and metrics["env_steps"] == [100]
+    kwargs = built[0]
+    assert (kwargs["n_actors"], kwargs["n_critics"], kwargs["batch_size"], kwargs["clip_return"]) == (3, 1, 32, True)
+    assert kwargs["policy_kwargs"]["layer_norm"] is True and kwargs["gamma"] == 0.9
+    assert train_calls == [(3, 32)]  # one cycle of the gene's 3 gradient steps on batches of 32
+    zoo = target.best_config(params)["FetchReach-v4"]
+    assert (zoo["batch_size"], zoo["gradient_steps"], zoo["n_actors"], zoo["n_critics"], zoo["clip_return"]) == (
+        32,
+        3,
+        3,
+        1,
+        True,
+    )
+    assert zoo["policy_kwargs"] == "dict(net_arch=[256, 256, 256], layer_norm=True)"
+    flags = target.best_config({"n_actors": 2})["FetchReach-v4"]  # without the genes, the flags
+    assert (flags["batch_size"], flags["gradient_steps"], flags["n_critics"], flags["clip_return"]) == (64, 5, 2, False)
+    assert flags["policy_kwargs"] == "dict(net_arch=[256, 256, 256], layer_norm=False)"
+
+
 def test_sb3_target_runs_any_algorithm_by_name(tmp_path):
     spec = get_target("sb3")
     hyper = tmp_path / "td3.yaml"

@@ -128,6 +128,12 @@ def test_ga_target_fitness_is_one_over_the_mean_error(dataset):
     assert value == pytest.approx(1.0 / metrics["04"]["ape_rmse_m"])
     with pytest.raises(ValueError, match="not LimoConfig parameters"):
         fitness({"delta": 0.5}, seed=0)
+    from ga_tune.errors import ConfigError
+    from ga_tune.space import FloatGene, SearchSpace
+
+    TARGET.check_space(space)  # its own space passes; a misspelt gene is refused before the GA starts
+    with pytest.raises(ConfigError, match=r"genes \['delta'\] are not hyperparameters of target 'limo'"):
+        TARGET.check_space(SearchSpace([FloatGene("delta", 0.0, 1.0, 0.5)]))
 
 
 def test_a_sequence_too_short_for_the_segments_is_refused_before_the_ga_starts(dataset, tmp_path, capsys):
