@@ -84,6 +84,12 @@ CANDIDATES: dict[str, tuple[str, dict, float]] = {
     # the GA's tau 0.516 (polyak 0.484) makes the target follow the critic closely; baselines' 0.05 is slower
     "AACHER A1C1 GA B2048 UTD0.4 tau0.05": ("ddpg_her_ga.yml", {**A1C1, "batch_size": 2048, "tau": 0.05}, 0.4),
     "AACHER A1C2 GA B2048 UTD0.4": ("ddpg_her_ga.yml", {"n_actors": 1, "n_critics": 2, "batch_size": 2048}, 0.4),
+    # batch 2048 is 8 x baselines' 256; a larger batch's less noisy gradient may take a larger step
+    "AACHER A1C1 GA B2048 UTD0.4 lr2e-3": (
+        "ddpg_her_ga.yml",
+        {**A1C1, "batch_size": 2048, "learning_rate": 2e-3, "actor_learning_rate": 2e-3, "critic_learning_rate": 2e-3},
+        0.4,
+    ),
 }
 REFERENCES = ("DDPG+HER (rl-zoo)", "TQC+HER (rl-zoo)")
 SETTINGS = (*CANDIDATES, *REFERENCES)
