@@ -9,11 +9,13 @@ On-policy algorithms (PPO, A2C) train in epochs of a fixed number of env steps (
 
 from __future__ import annotations
 
+import inspect
 from typing import Any
 
 from ga_tune.config import read_yaml
 from ga_tune.errors import ConfigError
-from ga_tune.targets.base import Params, TargetSpec
+from ga_tune.space import SearchSpace
+from ga_tune.targets.base import Params, TargetSpec, require_known_genes
 from ga_tune.targets.rl import (
     RL_PRELOAD,
     RLSettings,
@@ -124,10 +126,26 @@ def _make(**options: Any) -> SB3Fitness:
     return target
 
 
+#: constructor parameters the target sets itself, never from a gene
+NOT_GENES = ("self", "policy", "env", "seed", "device", "_init_setup_model")
+
+
+def _check_space(space: SearchSpace, **options: Any) -> None:
+    """Genes named after the constructor keywords of ``--algo``, plus the exploration ones of an off-policy algorithm."""
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+    algorithm = find_algorithm(options["algo"])
+    known = [name for name in inspect.signature(algorithm.__init__).parameters if name not in NOT_GENES]
+    if issubclass(algorithm, OffPolicyAlgorithm):
+        known += ["random_eps", "noise_eps"]
+    require_known_genes(space, known, f"sb3 --algo {options['algo']}")
+
+
 TARGET = TargetSpec(
     name="sb3",
     summary="any SB3 / sb3-contrib algorithm (--algo) over a search space you give (--space); needs --env",
     make=_make,
     add_arguments=_add_arguments,
+    check_space=_check_space,
     preload=RL_PRELOAD + ("sb3_aacher.exploration",),
 )

@@ -149,6 +149,8 @@ def test_bad_space_file_exits_2(tmp_path, capsys):
         ("aacher", "layer_norm: {type: int, low: 0, high: 2}", [], "whose values are 0 or 1"),
         ("aacher", "n_batches: {type: float, low: 0, high: 1, step: 0.5}", [], "gene 'n_batches' (float, 0.0 to 1.0)"),
         ("aacher", "gamma: {type: float, low: 0.9, high: 1, step: 0.01}", ["--n-critics", "1:5"], "has no n_critics gene"),
+        ("sb3", "learnin_rate: {type: log, low: 0.0001, high: 0.01}", ["--algo", "td3"], "of target 'sb3 --algo td3'"),
+        ("sb3", "random_eps: {type: float, low: 0, high: 1, step: 0.1}", ["--algo", "ppo"], "genes ['random_eps'] are not"),
     ],
 )
 def test_a_space_the_rl_target_cannot_use_exits_2_before_any_evaluation(target, space, extra, message, tmp_path, capsys):

@@ -172,3 +172,10 @@ def test_sb3_target_runs_any_algorithm_by_name(tmp_path):
 
     with pytest.raises(ConfigError, match="unknown --algo 'tdd3'"):
         spec.make(**{**options, "algo": "tdd3"})
+    from ga_tune.space import FloatGene, LogFloatGene, SearchSpace
+
+    spec.check_space(
+        SearchSpace([FloatGene("gamma", 0.9, 1.0, 0.01), LogFloatGene("learning_rate"), FloatGene("random_eps")]), **options
+    )
+    with pytest.raises(ConfigError, match=r"genes \['buffersize'\] are not hyperparameters of target 'sb3 --algo td3'"):
+        spec.check_space(SearchSpace([FloatGene("buffersize")]), **options)
