@@ -393,6 +393,7 @@ def plot_curves(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     for setting, records in groups.items():
@@ -405,6 +406,8 @@ def plot_curves(
     if floor is not None:
         ax.axhline(floor, color="grey", linestyle="--", linewidth=1, label="zero-action floor")
     ax.set_xlabel("env steps (all workers)")
+    # "400k", not "400000": six-digit tick labels run into each other
+    ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
     if metric == "success":
         ax.set_ylabel("test success rate")
         ax.set_ylim(-0.02, 1.02)
