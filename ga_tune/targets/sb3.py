@@ -116,29 +116,37 @@ def _make(**options: Any) -> SB3Fitness:
     hyperparams = {} if options["hyperparams"] is None else read_yaml(options["hyperparams"])
     if not isinstance(hyperparams, dict):
         raise ConfigError(f"--hyperparams {options['hyperparams']!r} must hold a mapping of SB3 keywords")
-    target = SB3Fitness(
+    known = algorithm_keywords(options["algo"])  # fails now on a typo in --algo
+    unknown = sorted(set(hyperparams) - set(known))
+    if unknown:
+        raise ConfigError(
+            f"--hyperparams {options['hyperparams']!r}: {unknown} are not keywords of {options['algo']}; "
+            f"its keywords: {', '.join(known)}"
+        )
+    return SB3Fitness(
         RLSettings.from_options(options, "sb3"),
         algo=options["algo"],
         hyperparams=hyperparams,
         normalize=not options["no_normalize"],
     )
-    find_algorithm(options["algo"])  # fail now on a typo
-    return target
 
 
 #: constructor parameters the target sets itself, never from a gene
 NOT_GENES = ("self", "policy", "env", "seed", "device", "_init_setup_model")
 
 
-def _check_space(space: SearchSpace, **options: Any) -> None:
-    """Genes named after the constructor keywords of ``--algo``, plus the exploration ones of an off-policy algorithm."""
+def algorithm_keywords(name: str) -> list[str]:
+    """The constructor keywords of the algorithm ``name`` a gene or ``--hyperparams`` may set, plus the exploration
+    ones of an off-policy algorithm."""
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
-    algorithm = find_algorithm(options["algo"])
-    known = [name for name in inspect.signature(algorithm.__init__).parameters if name not in NOT_GENES]
-    if issubclass(algorithm, OffPolicyAlgorithm):
-        known += ["random_eps", "noise_eps"]
-    require_known_genes(space, known, f"sb3 --algo {options['algo']}")
+    algorithm = find_algorithm(name)
+    known = [keyword for keyword in inspect.signature(algorithm.__init__).parameters if keyword not in NOT_GENES]
+    return known + ["random_eps", "noise_eps"] if issubclass(algorithm, OffPolicyAlgorithm) else known
+
+
+def _check_space(space: SearchSpace, **options: Any) -> None:
+    require_known_genes(space, algorithm_keywords(options["algo"]), f"sb3 --algo {options['algo']}")
 
 
 TARGET = TargetSpec(

@@ -172,6 +172,9 @@ def test_sb3_target_runs_any_algorithm_by_name(tmp_path):
 
     with pytest.raises(ConfigError, match="unknown --algo 'tdd3'"):
         spec.make(**{**options, "algo": "tdd3"})
+    hyper.write_text("policy_dealy: 1\n")
+    with pytest.raises(ConfigError, match=r"\['policy_dealy'\] are not keywords of td3; its keywords: .*policy_delay"):
+        spec.make(**options)
     from ga_tune.space import FloatGene, LogFloatGene, SearchSpace
 
     spec.check_space(
