@@ -21,6 +21,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import (  # noqa: E402
     RunSpec,
@@ -96,6 +98,28 @@ def build_spec(setting: str, env_id: str, n_envs: int, args: argparse.Namespace)
     )
 
 
+def paired_rows(groups: dict[tuple, list[dict]], envs: Sequence[str], budgets: Sequence[tuple[int, int]]) -> list[list[str]]:
+    """Each ensemble against DDPG+HER on the seeds both ran: a seed gives both the same test episodes, so the
+    per-seed differences (ensemble minus DDPG+HER) test the paper's "ensembles reach a higher Q" claim."""
+    rows = []
+    for n_envs, batch in budgets:
+        for env_id in envs:
+            base = {r["seed"]: r["metrics"]["final"] for r in groups.get(("DDPG+HER", env_id, n_envs, batch), [])}
+            for setting in SETTINGS:
+                runs = {r["seed"]: r["metrics"]["final"] for r in groups.get((setting, env_id, n_envs, batch), [])}
+                seeds = sorted(set(base) & set(runs)) if setting != "DDPG+HER" else []
+                if len(seeds) < 2:
+                    continue
+                cells = [setting, env_id, str(n_envs), str(batch), str(len(seeds))]
+                for metric in ("success", "reward", "test_q_mean"):
+                    diff = np.array([runs[s][metric] - base[s][metric] for s in seeds])
+                    sd = float(diff.std(ddof=1))
+                    t = f"{diff.mean() / (sd / np.sqrt(len(diff))):.2f}" if sd > 0 else "-"
+                    cells.append(f"{diff.mean():+.3f} (sd {sd:.3f}, t {t}, higher in {int((diff > 0).sum())})")
+                rows.append(cells)
+    return rows
+
+
 def render(records: list[dict], env_floors: dict[str, dict], page: Path, command: str) -> None:
     """Write the table and plots of every finished (setting, env, workers, batch) in ``records`` to ``page``."""
     records = [{**r, "batch": r["spec"]["hyperparams"]["batch_size"]} for r in records]
@@ -144,6 +168,14 @@ def render(records: list[dict], env_floors: dict[str, dict], page: Path, command
         "\n### Paper (Table 4.1, 20 runs)\n",
         markdown_table(["setting", "workers", "batch", *envs], paper_rows),
     ]
+    paired = paired_rows(groups, envs, budgets)
+    if paired:
+        sections += [
+            "\n### Ensembles against DDPG+HER, seed by seed\n",
+            "Mean of the per-seed difference (ensemble minus DDPG+HER; the same seed gives both the same test "
+            "episodes), its standard deviation, the paired t statistic, and in how many seeds the ensemble is higher.\n",
+            markdown_table(["setting", "env", "workers", "batch", "seeds", "success", "reward", "mean test Q"], paired),
+        ]
     for env_id in envs:
         runs = {
             f"{s}, {n} worker(s)" + (f", batch {b}" if b != 256 else ""): groups[(s, env_id, n, b)]
