@@ -164,21 +164,25 @@ def test_table_4_1_mpi_batch_scales_the_batch_by_the_workers_and_gets_its_own_ro
 def test_table_4_1_pairs_each_ensemble_with_ddpg_her_seed_by_seed(tmp_path: Path) -> None:
     import table_4_1
 
-    def record(setting: str, seed: int, q: float) -> dict:
+    def record(setting: str, seed: int, q: float, curve: list[float]) -> dict:
         final = {"episodes": 100, "success": 1.0, "reward": -2.0, "test_q_mean": q}
-        metrics = {"env_steps": [37500], "success": [1.0], "reward": [-2.0], "epochs_run": 25, "final": final}
+        metrics = {"env_steps": [1500, 3000, 4500], "success": curve, "reward": [-2.0] * 3, "epochs_run": 3, "final": final}
         return {"key": f"{setting}|FetchReach-v4|cfg|{seed}", "status": "ok", "setting": setting, "env": "FetchReach-v4",
                 "seed": seed, "n_envs": 1, "spec": {"hyperparams": {"batch_size": 256}}, "metrics": metrics}  # fmt: skip
 
     # A10C10 minus DDPG+HER: +0.01, +0.02, +0.03 on seeds 0-2 (mean 0.02, sd 0.01, t = 0.02 / (0.01 / sqrt 3));
-    # seed 3 has only DDPG+HER and is left out; A20C20 has a single shared seed, too few to pair.
-    records = [record("DDPG+HER", s, -0.05) for s in range(4)]
-    records += [record("A10C10", s, -0.05 + 0.01 * (s + 1)) for s in range(3)] + [record("A20C20", 0, -0.01)]
+    # seed 3 has only DDPG+HER and is left out; A20C20 has a single shared seed, too few to pair. DDPG+HER first
+    # reaches 0.85 in epoch 3, A10C10 in epoch 2 on seeds 0-1 and never on seed 2, so 2 seeds pair for that column.
+    records = [record("DDPG+HER", s, -0.05, [0.0, 0.5, 0.9]) for s in range(4)]
+    curves = [[0.0, 0.85, 1.0], [0.1, 1.0, 1.0], [0.0, 0.0, 0.8]]
+    records += [record("A10C10", s, -0.05 + 0.01 * (s + 1), curves[s]) for s in range(3)]
+    records += [record("A20C20", 0, -0.01, [1.0] * 3)]
     page = tmp_path / "table_4_1.md"
     table_4_1.render(records, {}, page, "cmd")
     text = page.read_text()
     same = "+0.000 (sd 0.000, t -, higher in 0)"  # success and reward are equal in every seed
-    assert f"| A10C10 | FetchReach-v4 | 1 | 256 | 3 | {same} | {same} | +0.020 (sd 0.010, t 3.46, higher in 3) |" in text
+    row = f"| A10C10 | FetchReach-v4 | 1 | 256 | 3 | {same} | {same} | +0.020 (sd 0.010, t 3.46, higher in 3) |"
+    assert f"{row} -1.000 (sd 0.000, t -, higher in 0 of 2) |" in text
     assert "| A20C20 | FetchReach-v4 |" not in text
 
 

@@ -98,24 +98,38 @@ def build_spec(setting: str, env_id: str, n_envs: int, args: argparse.Namespace)
     )
 
 
+def _paired_values(record: dict) -> dict:
+    """The final test numbers of a run, and the first epoch whose 10-episode test reached 0.85 (``None``: never)."""
+    first = next((e + 1 for e, x in enumerate(record["metrics"]["success"]) if x >= 0.85), None)
+    return {**record["metrics"]["final"], "first_epoch": first}
+
+
 def paired_rows(groups: dict[tuple, list[dict]], envs: Sequence[str], budgets: Sequence[tuple[int, int]]) -> list[list[str]]:
     """Each ensemble against DDPG+HER on the seeds both ran: a seed gives both the same test episodes, so the
     per-seed differences (ensemble minus DDPG+HER) test the paper's "ensembles reach a higher Q" claim."""
     rows = []
     for n_envs, batch in budgets:
         for env_id in envs:
-            base = {r["seed"]: r["metrics"]["final"] for r in groups.get(("DDPG+HER", env_id, n_envs, batch), [])}
+            base = {r["seed"]: _paired_values(r) for r in groups.get(("DDPG+HER", env_id, n_envs, batch), [])}
             for setting in SETTINGS:
-                runs = {r["seed"]: r["metrics"]["final"] for r in groups.get((setting, env_id, n_envs, batch), [])}
+                runs = {r["seed"]: _paired_values(r) for r in groups.get((setting, env_id, n_envs, batch), [])}
                 seeds = sorted(set(base) & set(runs)) if setting != "DDPG+HER" else []
                 if len(seeds) < 2:
                     continue
                 cells = [setting, env_id, str(n_envs), str(batch), str(len(seeds))]
-                for metric in ("success", "reward", "test_q_mean"):
-                    diff = np.array([runs[s][metric] - base[s][metric] for s in seeds])
+                for metric in ("success", "reward", "test_q_mean", "first_epoch"):
+                    # a seed where either never reached 0.85 has no first epoch to compare
+                    pairs = [
+                        (runs[s][metric], base[s][metric]) for s in seeds if None not in (runs[s][metric], base[s][metric])
+                    ]
+                    diff = np.array([a - b for a, b in pairs], dtype=float)
+                    if len(diff) < 2:
+                        cells.append("-")
+                        continue
                     sd = float(diff.std(ddof=1))
                     t = f"{diff.mean() / (sd / np.sqrt(len(diff))):.2f}" if sd > 0 else "-"
-                    cells.append(f"{diff.mean():+.3f} (sd {sd:.3f}, t {t}, higher in {int((diff > 0).sum())})")
+                    n = f" of {len(diff)}" if len(diff) < len(seeds) else ""
+                    cells.append(f"{diff.mean():+.3f} (sd {sd:.3f}, t {t}, higher in {int((diff > 0).sum())}{n})")
                 rows.append(cells)
     return rows
 
@@ -173,8 +187,12 @@ def render(records: list[dict], env_floors: dict[str, dict], page: Path, command
         sections += [
             "\n### Ensembles against DDPG+HER, seed by seed\n",
             "Mean of the per-seed difference (ensemble minus DDPG+HER; the same seed gives both the same test "
-            "episodes), its standard deviation, the paired t statistic, and in how many seeds the ensemble is higher.\n",
-            markdown_table(["setting", "env", "workers", "batch", "seeds", "success", "reward", "mean test Q"], paired),
+            "episodes), its standard deviation, the paired t statistic, and in how many seeds the ensemble is higher. "
+            "For the first epoch whose test reached 0.85, negative is faster, and only seeds where both reached it count.\n",
+            markdown_table(
+                ["setting", "env", "workers", "batch", "seeds", "success", "reward", "mean test Q", "first epoch at 0.85"],
+                paired,
+            ),
         ]
     for env_id in envs:
         runs = {
