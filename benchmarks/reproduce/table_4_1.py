@@ -100,13 +100,15 @@ def build_spec(setting: str, env_id: str, n_envs: int, args: argparse.Namespace)
 
 def _paired_values(record: dict) -> dict:
     """The final test numbers of a run, and the first epoch whose 10-episode test reached 0.85 (``None``: never)."""
-    first = next((e + 1 for e, x in enumerate(record["metrics"]["success"]) if x >= 0.85), None)
-    return {**record["metrics"]["final"], "first_epoch": first}
+    from sb3_aacher.epochs import first_epoch_reaching
+
+    return {**record["metrics"]["final"], "first_epoch": first_epoch_reaching(record["metrics"]["success"], 0.85)}
 
 
 def paired_rows(groups: dict[tuple, list[dict]], envs: Sequence[str], budgets: Sequence[tuple[int, int]]) -> list[list[str]]:
     """Each ensemble against DDPG+HER on the seeds both ran: a seed gives both the same test episodes, so the
-    per-seed differences (ensemble minus DDPG+HER) test the paper's "ensembles reach a higher Q" claim."""
+    per-seed differences (ensemble minus DDPG+HER) test the paper's claims that ensembles learn faster and reach a
+    higher Q."""
     rows = []
     for n_envs, batch in budgets:
         for env_id in envs:
