@@ -17,6 +17,7 @@ to ``<out>/table_4_1.jsonl`` (a rerun resumes), the page to ``--page``.
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -105,34 +106,35 @@ def _paired_values(record: dict) -> dict:
     return {**record["metrics"]["final"], "first_epoch": first_epoch_reaching(record["metrics"]["success"], 0.85)}
 
 
+def _paired_cell(diff: np.ndarray, n_seeds: int) -> str:
+    """Mean, sd, paired t and sign count of the per-seed differences ``diff`` (of ``n_seeds`` shared seeds)."""
+    if len(diff) < 2:
+        return "-"
+    sd = float(diff.std(ddof=1))
+    t = f"{diff.mean() / (sd / np.sqrt(len(diff))):.2f}" if sd > 0 else "-"
+    n = f" of {len(diff)}" if len(diff) < n_seeds else ""
+    return f"{diff.mean():+.3f} (sd {sd:.3f}, t {t}, higher in {int((diff > 0).sum())}{n})"
+
+
 def paired_rows(groups: dict[tuple, list[dict]], envs: Sequence[str], budgets: Sequence[tuple[int, int]]) -> list[list[str]]:
     """Each ensemble against DDPG+HER on the seeds both ran: a seed gives both the same test episodes, so the
     per-seed differences (ensemble minus DDPG+HER) test the paper's claims that ensembles learn faster and reach a
     higher Q."""
     rows = []
-    for n_envs, batch in budgets:
-        for env_id in envs:
-            base = {r["seed"]: _paired_values(r) for r in groups.get(("DDPG+HER", env_id, n_envs, batch), [])}
-            for setting in SETTINGS:
-                runs = {r["seed"]: _paired_values(r) for r in groups.get((setting, env_id, n_envs, batch), [])}
-                seeds = sorted(set(base) & set(runs)) if setting != "DDPG+HER" else []
-                if len(seeds) < 2:
-                    continue
-                cells = [setting, env_id, str(n_envs), str(batch), str(len(seeds))]
-                for metric in ("success", "reward", "test_q_mean", "first_epoch"):
-                    # a seed where either never reached 0.85 has no first epoch to compare
-                    pairs = [
-                        (runs[s][metric], base[s][metric]) for s in seeds if None not in (runs[s][metric], base[s][metric])
-                    ]
-                    diff = np.array([a - b for a, b in pairs], dtype=float)
-                    if len(diff) < 2:
-                        cells.append("-")
-                        continue
-                    sd = float(diff.std(ddof=1))
-                    t = f"{diff.mean() / (sd / np.sqrt(len(diff))):.2f}" if sd > 0 else "-"
-                    n = f" of {len(diff)}" if len(diff) < len(seeds) else ""
-                    cells.append(f"{diff.mean():+.3f} (sd {sd:.3f}, t {t}, higher in {int((diff > 0).sum())}{n})")
-                rows.append(cells)
+    for (n_envs, batch), env_id in itertools.product(budgets, envs):
+        base = {r["seed"]: _paired_values(r) for r in groups.get(("DDPG+HER", env_id, n_envs, batch), [])}
+        for setting in (s for s in SETTINGS if s != "DDPG+HER"):
+            runs = {r["seed"]: _paired_values(r) for r in groups.get((setting, env_id, n_envs, batch), [])}
+            seeds = sorted(set(base) & set(runs))
+            if len(seeds) < 2:
+                continue
+            cells = [setting, env_id, str(n_envs), str(batch), str(len(seeds))]
+            for metric in ("success", "reward", "test_q_mean", "first_epoch"):
+                # a seed where either never reached 0.85 has no first epoch to compare
+                pairs = [(runs[s][metric], base[s][metric]) for s in seeds]
+                diff = np.array([a - b for a, b in pairs if a is not None and b is not None], dtype=float)
+                cells.append(_paired_cell(diff, len(seeds)))
+            rows.append(cells)
     return rows
 
 
