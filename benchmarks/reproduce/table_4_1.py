@@ -48,6 +48,8 @@ from common import (  # noqa: E402
 
 #: setting -> (actors, critics)
 SETTINGS = {"DDPG+HER": (1, 1), "A10C10": (10, 10), "A20C20": (20, 20)}
+#: the test success rate whose first epoch the paired table compares
+THRESHOLD = 0.85
 
 #: Table 4.1 (epoch 25, 20 runs, 6 workers): success / reward / average Q
 PAPER = {
@@ -103,7 +105,7 @@ def _paired_values(record: dict) -> dict:
     """The final test numbers of a run, and the first epoch whose 10-episode test reached 0.85 (``None``: never)."""
     from sb3_aacher.epochs import first_epoch_reaching
 
-    return {**record["metrics"]["final"], "first_epoch": first_epoch_reaching(record["metrics"]["success"], 0.85)}
+    return {**record["metrics"]["final"], "first_epoch": first_epoch_reaching(record["metrics"]["success"], THRESHOLD)}
 
 
 def _paired_cell(diff: np.ndarray, n_seeds: int) -> str:
