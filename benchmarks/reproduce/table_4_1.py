@@ -102,7 +102,7 @@ def build_spec(setting: str, env_id: str, n_envs: int, args: argparse.Namespace)
 
 
 def _paired_values(record: dict) -> dict:
-    """The final test numbers of a run, and the first epoch whose 10-episode test reached 0.85 (``None``: never)."""
+    """The final test numbers of a run, and the first epoch whose 10-episode test reached ``THRESHOLD`` (``None``: never)."""
     from sb3_aacher.epochs import first_epoch_reaching
 
     return {**record["metrics"]["final"], "first_epoch": first_epoch_reaching(record["metrics"]["success"], THRESHOLD)}
