@@ -5,7 +5,7 @@ from dataclasses import asdict
 import numpy as np
 import pytest
 import torch as th
-from stable_baselines3 import PPO, HerReplayBuffer
+from stable_baselines3 import PPO, SAC, HerReplayBuffer
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -188,3 +188,27 @@ def test_sb3s_whole_buffer_pickle_loads_and_a_corrupt_checkpoint_is_refused_nami
     with pytest.raises(ValueError, match=f"cannot resume from the checkpoint {folder}: .*Delete that folder"):
         load_checkpoint(folder, ddpg(n_envs=1, batch_size=32), asdict(schedule))
     assert load_checkpoint(tmp_path / "none", ddpg(n_envs=1, batch_size=32), asdict(schedule)) == []
+
+
+def test_a_checkpoint_restores_sacs_entropy_coefficient_which_sb3_keeps_outside_the_state_dicts(tmp_path):
+    folder = tmp_path / "run"
+    schedule = EpochSchedule(n_epochs=1, n_cycles=1, n_batches=5, n_test_episodes=1)
+
+    def sac() -> SAC:
+        return SAC(
+            "MultiInputPolicy",
+            make_vec_env("FetchReach-v4", n_envs=1, seed=0),
+            replay_buffer_class=HerReplayBuffer,
+            buffer_size=1_000,
+            batch_size=32,
+            learning_starts=0,
+            seed=0,
+        )
+
+    first = sac()
+    train_epochs(first, make_vec_env("FetchReach-v4", n_envs=1, seed=1), schedule, checkpoint=folder, checkpoint_interval=0)
+    assert first.log_ent_coef.item() != 0.0  # trained away from SAC's initial ent_coef of 1
+    restored = sac()
+    load_checkpoint(folder, restored, asdict(schedule))
+    assert th.equal(restored.log_ent_coef, first.log_ent_coef)
+    assert restored.ent_coef_optimizer.param_groups[0]["params"][0] is restored.log_ent_coef  # still the one it trains

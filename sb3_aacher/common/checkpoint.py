@@ -1,6 +1,7 @@
 """Checkpoints of an epoch-by-epoch training run, so that a killed run resumes after its last saved epoch.
 
-A checkpoint is a folder holding the model's weights and optimiser states, its replay buffer (the filled part
+A checkpoint is a folder holding the model's weights and optimiser states, its learned tensors that SB3 keeps
+outside them (SAC's and TQC's entropy coefficient), its replay buffer (the filled part
 only: SB3 allocates the whole capacity up front, 0.5 GB for FetchPush's 10^6 transitions), its ``VecNormalize``
 statistics, and the run's epoch records. A save writes each file under a new name, and then replaces
 ``state.json``, which names them, in one atomic rename; the previous files are deleted only after that. A kill at any
@@ -27,11 +28,12 @@ from stable_baselines3 import HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.save_util import recursive_getattr
 
 STATE_FILE = "state.json"
 
 # The files a save writes (and their temporaries): the only ones it ever deletes, whatever else the folder holds.
-_SAVED_FILE = re.compile(r"(parameters|replay_buffer|normalize)-\d+\.(pt|pkl)(\.tmp)?")
+_SAVED_FILE = re.compile(r"(parameters|variables|replay_buffer|normalize)-\d+\.(pt|pkl)(\.tmp)?")
 
 # The model's counters that ``set_parameters`` does not restore.
 _COUNTERS = ("num_timesteps", "_episode_num", "_n_updates")
@@ -100,6 +102,12 @@ def save_checkpoint(folder: str | Path, model: BaseAlgorithm, records: list[dict
     tag = len(records)
     files = {"parameters": f"parameters-{tag}.pt"}
     _replace_atomically(folder / files["parameters"], lambda f: th.save(model.get_parameters(), f))
+    # get_parameters holds only state dicts; SB3 saves tensors such as SAC's log_ent_coef beside them
+    _, variable_names = model._get_torch_save_params()
+    if variable_names:
+        files["variables"] = f"variables-{tag}.pt"
+        variables = {name: recursive_getattr(model, name) for name in variable_names}
+        _replace_atomically(folder / files["variables"], lambda f: th.save(variables, f))
     if isinstance(model, OffPolicyAlgorithm) and model.replay_buffer is not None:
         files["replay_buffer"] = f"replay_buffer-{tag}.pkl"
         payload = _trimmed(model.replay_buffer)
@@ -139,6 +147,9 @@ def load_checkpoint(folder: str | Path, model: BaseAlgorithm, schedule: dict) ->
         if state["schedule"] != schedule:
             raise ValueError(f"it was saved under the schedule {state['schedule']}, not {schedule}")
         model.set_parameters(th.load(folder / files["parameters"], weights_only=True), exact_match=True)
+        if "variables" in files:
+            for name, value in th.load(folder / files["variables"], weights_only=True).items():
+                recursive_getattr(model, name).data.copy_(value.data)  # in place: the optimiser keeps its tensor
         if "replay_buffer" in files:
             with open(folder / files["replay_buffer"], "rb") as f:
                 payload = pickle.load(f)
