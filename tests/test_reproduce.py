@@ -159,6 +159,7 @@ def test_table_4_1_mpi_batch_scales_the_batch_by_the_workers_and_gets_its_own_ro
     table_4_1.render([record(plain, 0.06), record(mpi, 0.5)], {}, page, "cmd")
     text = page.read_text()
     assert "| A10C10 | 6 | 256 | 0.06 / -40.0" in text and "| A10C10 | 6 | 1536 | 0.50 / -40.0" in text
+    assert "/ -30.00 (1 seed, 2 epochs, 18,000 steps) |" in text
 
 
 def test_table_4_1_pairs_each_ensemble_with_ddpg_her_seed_by_seed(tmp_path: Path) -> None:
@@ -184,6 +185,7 @@ def test_table_4_1_pairs_each_ensemble_with_ddpg_her_seed_by_seed(tmp_path: Path
     row = f"| A10C10 | FetchReach-v4 | 1 | 256 | 3 | {same} | {same} | +0.020 (sd 0.010, t 3.46, higher in 3) |"
     assert f"{row} -1.000 (sd 0.000, t -, higher in 0 of 2) |" in text
     assert "| A20C20 | FetchReach-v4 |" not in text
+    assert "(4 seeds, 3 epochs, 4,500 steps)" in text  # DDPG+HER's cell in the main table
 
 
 def test_table_3_2_ddpg_her_is_baselines_and_mpi_batch_is_its_own_setting() -> None:

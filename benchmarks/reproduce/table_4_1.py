@@ -158,10 +158,10 @@ def render(records: list[dict], env_floors: dict[str, dict], page: Path, command
                 finals = [r["metrics"]["final"] for r in members]
                 steps = members[0]["metrics"]["env_steps"][-1]
                 epochs = members[0]["metrics"]["epochs_run"]
+                seeds = f"{len(members)} seed{'s' * (len(members) > 1)}"
                 row.append(
                     f"{mean_range([f['success'] for f in finals], 2)} / {mean_range([f['reward'] for f in finals], 1)} / "
-                    f"{mean_range([f['test_q_mean'] for f in finals], 2)} ({len(members)} seeds, {epochs} epochs, "
-                    f"{steps:,} steps)"
+                    f"{mean_range([f['test_q_mean'] for f in finals], 2)} ({seeds}, {epochs} epochs, {steps:,} steps)"
                 )
             rows.append(row)
     paper_rows = []
