@@ -1,11 +1,11 @@
 """Checkpoints of an epoch-by-epoch training run, so that a killed run resumes after its last saved epoch.
 
-A checkpoint is a folder holding the model's weights and optimiser states, its learned tensors that SB3 keeps
-outside them (SAC's and TQC's entropy coefficient), its replay buffer (the filled part
-only: SB3 allocates the whole capacity up front, 0.5 GB for FetchPush's 10^6 transitions), its ``VecNormalize``
-statistics, and the run's epoch records. A save writes each file under a new name, and then replaces
-``state.json``, which names them, in one atomic rename; the previous files are deleted only after that. A kill at any
-moment therefore leaves either the previous checkpoint or the new one, never a mix.
+A checkpoint is a folder holding the model's weights and optimiser states, the learned tensors that SB3 keeps
+outside them (SAC's and TQC's entropy coefficient), its replay buffer (the filled part only: SB3 allocates the whole
+capacity up front, 0.5 GB for FetchPush's 10^6 transitions), its ``VecNormalize`` statistics, and the run's epoch
+records. A save writes each file under a new name, and then replaces ``state.json``, which names them, in one atomic
+rename; the previous files are deleted only after that. A kill at any moment therefore leaves either the previous
+checkpoint or the new one, never a mix.
 
 Resuming loads all of that into the caller's freshly built model, so training goes on with the same weights, data
 and counters. The envs start new episodes and the random streams are not restored, so the continuation is not
