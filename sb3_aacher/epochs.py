@@ -192,7 +192,8 @@ def train_epochs(
     :param schedule: the epoch shape
     :param stop: called with the history after each epoch; ``True`` ends training (e.g. the target was reached)
     :param checkpoint: a folder to save the run in between epochs and to resume it from; ``None``: no checkpoints.
-        A resumed run returns the saved epochs' records too, and its ``wall_time`` counts on from theirs
+        A resumed run returns the saved epochs' records too, its ``wall_time`` counts on from theirs, and ``eval_env``
+        goes on with the test episodes the saved run would have drawn next
     :param checkpoint_interval: seconds of training between two saves (0: after every epoch). A save writes the
         filled part of the replay buffer, so saving after every short epoch would slow training
     """
@@ -210,7 +211,7 @@ def train_epochs(
 
     history: list[EpochRecord] = []
     if checkpoint is not None:
-        history = [EpochRecord(**record) for record in load_checkpoint(checkpoint, model, asdict(schedule))]
+        history = [EpochRecord(**record) for record in load_checkpoint(checkpoint, model, asdict(schedule), eval_env)]
         if history and stop is not None and stop(history):
             return history
     start = time.perf_counter() - (history[-1].wall_time if history else 0.0)
@@ -232,7 +233,7 @@ def train_epochs(
             )
         )
         if checkpoint is not None and time.perf_counter() - saved >= checkpoint_interval:
-            save_checkpoint(checkpoint, model, [r.to_dict() for r in history], asdict(schedule))
+            save_checkpoint(checkpoint, model, [r.to_dict() for r in history], asdict(schedule), eval_env)
             saved = time.perf_counter()
         if stop is not None and stop(history):
             break

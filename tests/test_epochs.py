@@ -129,11 +129,11 @@ def test_a_checkpointed_run_resumes_after_its_last_saved_epoch(tmp_path):
     folder.mkdir()
     (folder / "notes.txt").write_text("mine")  # a save deletes only its own earlier files
     schedule = EpochSchedule(n_epochs=3, n_cycles=1, n_batches=2, n_test_episodes=1)
-    first = ddpg(n_envs=1, batch_size=32)
+    first, first_test_env = ddpg(n_envs=1, batch_size=32), make_vec_env("FetchReach-v4", n_envs=1, seed=1)
     # The run is "killed" after its second epoch: stop there.
     saved = train_epochs(
         first,
-        make_vec_env("FetchReach-v4", n_envs=1, seed=1),
+        first_test_env,
         schedule,
         stop=lambda h: len(h) == 2,
         checkpoint=folder,
@@ -147,8 +147,13 @@ def test_a_checkpointed_run_resumes_after_its_last_saved_epoch(tmp_path):
         "state.json",
     ]  # epoch 1's files were replaced
 
-    restored = ddpg(n_envs=1, batch_size=32)  # a new process builds the same model afresh...
-    assert load_checkpoint(folder, restored, asdict(schedule)) == [r.to_dict() for r in saved]
+    restored = ddpg(n_envs=1, batch_size=32)  # a new process builds the same model and test env afresh...
+    restored_test_env, unrestored_test_env = (make_vec_env("FetchReach-v4", n_envs=1, seed=1) for _ in range(2))
+    assert load_checkpoint(folder, restored, asdict(schedule), restored_test_env) == [r.to_dict() for r in saved]
+    # ...whose next test episode is the one the killed run would have drawn (a fresh env's is another)
+    next_goal = first_test_env.reset()["desired_goal"]
+    assert np.array_equal(restored_test_env.reset()["desired_goal"], next_goal)
+    assert not np.array_equal(unrestored_test_env.reset()["desired_goal"], next_goal)
     assert same(first.get_parameters(), restored.get_parameters())  # weights and optimiser states, moments included
     assert (restored.num_timesteps, restored._n_updates) == (first.num_timesteps, first._n_updates) == (200, 4)
     assert restored.replay_buffer.pos == first.replay_buffer.pos == 200

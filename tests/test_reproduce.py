@@ -112,8 +112,9 @@ def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
     assert record["metrics"]["final"]["episodes"] == 3
     page = (tmp_path / "page.md").read_text()
     assert "| AACHER A2C5 UTD1 | 1 |" in page and "Do-nothing floor on FetchPush-v4" in page
-    best, final = max(record["metrics"]["success"]), record["metrics"]["final"]["success"]
-    assert f"| {best:.2f} | {final:.2f} |" in page  # the best test and the final success, side by side
+    best, final = max(record["metrics"]["success"]), record["metrics"]["final"]
+    # the best test and the final success side by side, the latter with the floor on its own episodes
+    assert f"| {best:.2f} | {final['success']:.2f} (floor {final['floor_success']:.2f}) |" in page
     assert main_guard(beyond.main, [*argv[:-2], "--page", str(tmp_path / "p.md"), "--epoch-steps", "150"]) == 2
     assert main_guard(beyond.main, ["--settings", "SAC", "--out", str(tmp_path)]) == 2
 
@@ -149,17 +150,39 @@ def test_table_4_1_mpi_batch_scales_the_batch_by_the_workers_and_gets_its_own_ro
     committed = {json.loads(line)["key"] for line in (REPRODUCE / "runs" / "table_4_1.jsonl").read_text().splitlines()}
     assert plain.key(0) in committed
 
-    def record(spec, success: float) -> dict:
+    def record(spec, success: float, **floor: float) -> dict:
         metrics = {"env_steps": [9000, 18000], "success": [0.0, success], "reward": [-50.0, -40.0], "epochs_run": 2}
-        metrics["final"] = {"episodes": 100, "success": success, "reward": -40.0, "test_q_mean": -30.0}
+        metrics["final"] = {"episodes": 100, "success": success, "reward": -40.0, "test_q_mean": -30.0, **floor}
         return {"key": spec.key(0), "status": "ok", "setting": spec.setting, "env": spec.env_id, "seed": 0,
                 "n_envs": 6, "spec": {"hyperparams": spec.hyperparams}, "metrics": metrics}  # fmt: skip
 
     page = tmp_path / "table_4_1.md"
-    table_4_1.render([record(plain, 0.06), record(mpi, 0.5)], {}, page, "cmd")
+    table_4_1.render([record(plain, 0.06), record(mpi, 0.5, floor_success=0.12, floor_reward=-44.0)], {}, page, "cmd")
     text = page.read_text()
     assert "| A10C10 | 6 | 256 | 0.06 / -40.0" in text and "| A10C10 | 6 | 1536 | 0.50 / -40.0" in text
-    assert "/ -30.00 (1 seed, 2 epochs, 18,000 steps) |" in text
+    assert "/ -30.00 (1 seed, 2 epochs, 18,000 steps) |" in text  # a run from before runs measured their own floor
+    assert "/ -30.00 (1 seed, 2 epochs, 18,000 steps; zero-action 0.12 on the same episodes) |" in text
+
+
+def test_the_final_tests_floor_is_the_do_nothing_policy_on_those_very_episodes() -> None:
+    import torch
+    from common import final_test, zero_action_episodes
+    from stable_baselines3 import DDPG
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_aacher.epochs import evaluate
+
+    # Seed 3's test env of FetchPush-v4 often starts the block at the goal, so the episode sets tell apart.
+    env = make_vec_env("FetchPush-v4", n_envs=1, seed=10_003)
+    model = DDPG("MultiInputPolicy", env, seed=0, device="cpu")
+    evaluate(model, env, 5)  # the per-epoch tests draw from the same env before the final one
+    output = model.actor.mu[-2]  # the last linear layer before the tanh: zeroed, the policy does nothing
+    torch.nn.init.zeros_(output.weight)
+    torch.nn.init.zeros_(output.bias)
+    final = final_test(model, env, 20)
+    assert (final["floor_success"], final["floor_reward"]) == (final["success"], final["reward"])
+    # the episodes after them are others, with another floor: the equality above is not one of any two floors
+    assert zero_action_episodes(env, 20) != (final["floor_success"], final["floor_reward"])
 
 
 def test_table_4_1_pairs_each_ensemble_with_ddpg_her_seed_by_seed(tmp_path: Path) -> None:

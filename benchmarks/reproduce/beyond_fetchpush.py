@@ -133,8 +133,14 @@ def render(records: list[dict], floor: dict, page: Path, command: str, max_steps
         # A run that never reached 0.85 counts as more than its budget: the median is then a lower bound.
         median = float(np.median([s if s is not None else np.inf for s in steps]))
         median_text = f"{median:,.0f}" if np.isfinite(median) else f"> {max_steps:,}"
-        finals = [r["metrics"].get("final", {}).get("success") for r in runs]
-        final_text = ", ".join(f"{f:.2f}" for f in finals if f is not None) or "-"
+        finals = [r["metrics"].get("final", {}) for r in runs]
+        # where a run measured it, the do-nothing success on its own final test episodes follows in brackets
+        final_text = ", ".join(
+            f"{f['success']:.2f}" + (f" (floor {f['floor_success']:.2f})" if "floor_success" in f else "")
+            for f in finals
+            if "success" in f
+        )
+        final_text = final_text or "-"
         per_seed = ", ".join(f"{s:,}" if s is not None else "not reached" for s in steps)
         best = ", ".join(f"{max(r['metrics']['success']):.2f}" for r in runs)
         # A resumed run's record times its last process only; its curves count on from the checkpointed epochs.
@@ -157,7 +163,8 @@ def render(records: list[dict], floor: dict, page: Path, command: str, max_steps
             "",
             f"Command: `{command}`",
             "",
-            f"Do-nothing floor on {ENV_ID}: success {floor.get('success', float('nan')):.2f} over 100 test episodes.",
+            f"Do-nothing floor on {ENV_ID}: success {floor.get('success', float('nan')):.2f} over the first 100 episodes of "
+            "seed 0's test env.",
             "",
             table,
             "",

@@ -208,7 +208,7 @@ class RunSpec:
         from stable_baselines3.common.env_util import make_vec_env
 
         from sb3_aacher.common.normalize import GoalVecNormalize
-        from sb3_aacher.epochs import EpochSchedule, evaluate, first_epoch_reaching, history_curves, train_epochs
+        from sb3_aacher.epochs import EpochSchedule, first_epoch_reaching, history_curves, train_epochs
         from sb3_aacher.presets import BASELINES_NORMALIZE
 
         torch.set_num_threads(1)
@@ -242,13 +242,7 @@ class RunSpec:
                 **curves,
             }
             if self.final_test_episodes:
-                final = evaluate(model, eval_env, self.final_test_episodes)
-                metrics["final"] = {
-                    "episodes": self.final_test_episodes,
-                    "success": final[0],
-                    "reward": final[1],
-                    "test_q_mean": final[2],
-                }
+                metrics["final"] = final_test(model, eval_env, self.final_test_episodes)
             return success[-1], metrics
         finally:
             env.close()
@@ -329,13 +323,9 @@ def run_all(
     return [done[key] for key in wanted if key in done]
 
 
-def zero_action_floor(env_id: str, n_episodes: int = 100, seed: int = 10_000) -> dict[str, float]:
-    """Success rate and mean episode reward of the do-nothing policy (all-zero actions) on ``n_episodes`` test
-    episodes of ``env_id`` (a test env seeded as the runs' test env of seed 0)."""
-    from stable_baselines3.common.env_util import make_vec_env
-
-    import_envs()
-    env = make_vec_env(env_id, n_envs=1, seed=seed)
+def zero_action_episodes(env: Any, n_episodes: int) -> tuple[float, float]:
+    """Success rate and mean episode reward of the do-nothing policy (all-zero actions) over the next ``n_episodes``
+    of the one-env VecEnv ``env``, which it resets first, as :func:`sb3_aacher.epochs.evaluate` does."""
     action = np.zeros((1, *env.action_space.shape), dtype=env.action_space.dtype)
     successes, rewards, total = [], [], 0.0
     env.reset()
@@ -346,8 +336,43 @@ def zero_action_floor(env_id: str, n_episodes: int = 100, seed: int = 10_000) ->
             successes.append(float(info[0].get("is_success", 0.0)))
             rewards.append(total)
             total = 0.0
+    return float(np.mean(successes)), float(np.mean(rewards))
+
+
+def zero_action_floor(env_id: str, n_episodes: int = 100, seed: int = 10_000) -> dict[str, float]:
+    """The do-nothing policy's success rate and mean episode reward on the first ``n_episodes`` of a test env of
+    ``env_id`` seeded as the runs' test env of seed 0."""
+    from stable_baselines3.common.env_util import make_vec_env
+
+    import_envs()
+    env = make_vec_env(env_id, n_envs=1, seed=seed)
+    success, reward = zero_action_episodes(env, n_episodes)
     env.close()
-    return {"episodes": n_episodes, "success": float(np.mean(successes)), "reward": float(np.mean(rewards))}
+    return {"episodes": n_episodes, "success": success, "reward": reward}
+
+
+def final_test(model: Any, eval_env: Any, n_episodes: int) -> dict[str, Any]:
+    """The final test of a run on ``n_episodes`` more episodes of its one-env ``eval_env``, and the do-nothing
+    policy's success rate and reward on those very episodes (``floor_success``, ``floor_reward``).
+
+    An episode's start and goal come from the env's random generator alone, so restoring the generator replays the
+    same episodes; the pair then differs only by the policy, whatever the run's earlier tests (or a resume) drew.
+    """
+    from sb3_aacher.epochs import evaluate
+
+    generators = copy.deepcopy(eval_env.get_attr("np_random"))
+    success, reward, test_q = evaluate(model, eval_env, n_episodes)
+    for index, generator in enumerate(generators):
+        eval_env.set_attr("np_random", generator, indices=index)
+    floor_success, floor_reward = zero_action_episodes(eval_env, n_episodes)
+    return {
+        "episodes": n_episodes,
+        "success": success,
+        "reward": reward,
+        "test_q_mean": test_q,
+        "floor_success": floor_success,
+        "floor_reward": floor_reward,
+    }
 
 
 def floors(env_ids: Iterable[str], cache: Path, n_episodes: int = 100) -> dict[str, dict[str, float]]:

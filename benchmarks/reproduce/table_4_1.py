@@ -140,6 +140,15 @@ def paired_rows(groups: dict[tuple, list[dict]], envs: Sequence[str], budgets: S
     return rows
 
 
+def _own_floor(finals: list[dict]) -> str:
+    """The do-nothing success rate on the runs' own final test episodes, for the runs that measured it."""
+    own = [f["floor_success"] for f in finals if "floor_success" in f]
+    if not own:
+        return ""
+    of = f" in {len(own)} of the seeds" if len(own) < len(finals) else ""
+    return f"; zero-action {mean_range(own, 2)} on the same episodes{of}"
+
+
 def render(records: list[dict], env_floors: dict[str, dict], page: Path, command: str) -> None:
     """Write the table and plots of every finished (setting, env, workers, batch) in ``records`` to ``page``."""
     records = [{**r, "batch": r["spec"]["hyperparams"]["batch_size"]} for r in records]
@@ -161,7 +170,8 @@ def render(records: list[dict], env_floors: dict[str, dict], page: Path, command
                 seeds = f"{len(members)} seed{'s' * (len(members) > 1)}"
                 row.append(
                     f"{mean_range([f['success'] for f in finals], 2)} / {mean_range([f['reward'] for f in finals], 1)} / "
-                    f"{mean_range([f['test_q_mean'] for f in finals], 2)} ({seeds}, {epochs} epochs, {steps:,} steps)"
+                    f"{mean_range([f['test_q_mean'] for f in finals], 2)} ({seeds}, {epochs} epochs, {steps:,} steps"
+                    f"{_own_floor(finals)})"
                 )
             rows.append(row)
     paper_rows = []
@@ -177,7 +187,8 @@ def render(records: list[dict], env_floors: dict[str, dict], page: Path, command
         f"- command (last run): `{command}`",
         "- cells: success rate / episode reward / mean test Q over the final test episodes, each as mean [min, max] "
         "over seeds; steps count all workers.",
-        "- zero-action floor (100 test episodes): "
+        "- zero-action floor (the first 100 episodes of seed 0's test env; a cell gives the floor on its runs' own "
+        "final test episodes where they measured it): "
         + "; ".join(
             f"{env_id} success {env_floors[env_id]['success']:.2f}, reward {env_floors[env_id]['reward']:.1f}"
             for env_id in envs

@@ -8,8 +8,10 @@ rename; the previous files are deleted only after that. A kill at any moment the
 checkpoint or the new one, never a mix.
 
 Resuming loads all of that into the caller's freshly built model, so training goes on with the same weights, data
-and counters. The envs start new episodes and the random streams are not restored, so the continuation is not
-bit-identical to an uninterrupted run.
+and counters. Given the run's test env, a checkpoint also keeps its random generators, from which every test episode's
+start and goal are drawn: a resumed run tests on the very episodes an uninterrupted one would have. The training envs
+start new episodes and their random streams are not restored, so the continuation is not bit-identical to an
+uninterrupted run.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.save_util import recursive_getattr
+from stable_baselines3.common.vec_env import VecEnv
 
 STATE_FILE = "state.json"
 
@@ -89,13 +92,16 @@ def _padded(buffer: ReplayBuffer, names: list[str]) -> ReplayBuffer:
     return buffer
 
 
-def save_checkpoint(folder: str | Path, model: BaseAlgorithm, records: list[dict], schedule: dict) -> None:
+def save_checkpoint(
+    folder: str | Path, model: BaseAlgorithm, records: list[dict], schedule: dict, test_env: VecEnv | None = None
+) -> None:
     """Save ``model`` after ``len(records)`` epochs of ``schedule`` into ``folder`` (created if needed).
 
     :param folder: the checkpoint folder of this run
     :param model: the model being trained, with its env
     :param records: the epoch records so far, as JSON-ready dicts
     :param schedule: the run's epoch schedule, as a dict: a resume under another schedule is refused
+    :param test_env: the run's test env, whose random generators are saved too (``None``: they are not)
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -123,18 +129,22 @@ def save_checkpoint(folder: str | Path, model: BaseAlgorithm, records: list[dict
         "counters": {name: int(getattr(model, name)) for name in _COUNTERS},
         "files": files,
     }
+    if test_env is not None:
+        state["test_env_random"] = [generator.bit_generator.state for generator in test_env.get_attr("np_random")]
     _replace_atomically(folder / STATE_FILE, lambda f: f.write(json.dumps(state, indent=1).encode()))
     for path in folder.iterdir():
         if _SAVED_FILE.fullmatch(path.name) and path.name not in files.values():
             path.unlink()
 
 
-def load_checkpoint(folder: str | Path, model: BaseAlgorithm, schedule: dict) -> list[dict]:
+def load_checkpoint(folder: str | Path, model: BaseAlgorithm, schedule: dict, test_env: VecEnv | None = None) -> list[dict]:
     """Load the checkpoint in ``folder`` into ``model`` and :return: its epoch records (``[]`` if there is none).
 
     :param folder: the checkpoint folder of this run
     :param model: a freshly built model of the same configuration, with its env
     :param schedule: the epoch schedule of the run to resume, as a dict; it must be the checkpoint's
+    :param test_env: the run's test env, freshly built: it gets the saved random generators back (when the
+        checkpoint has them), so that its next test episodes are those the saved run would have drawn
     :raises ValueError: if the checkpoint is unreadable, or was saved under another schedule
     """
     folder = Path(folder)
@@ -170,8 +180,21 @@ def load_checkpoint(folder: str | Path, model: BaseAlgorithm, schedule: dict) ->
             normalize.obs_rms, normalize.ret_rms = statistics["obs_rms"], statistics["ret_rms"]
         for name, value in state["counters"].items():
             setattr(model, name, value)
+        if test_env is not None and "test_env_random" in state:
+            _restore_generators(test_env, state["test_env_random"])
         return list(state["records"])
     except (OSError, KeyError, TypeError, ValueError, RuntimeError, pickle.UnpicklingError, EOFError) as error:
         raise ValueError(
             f"cannot resume from the checkpoint {folder}: {error}. Delete that folder to start the run afresh."
         ) from error
+
+
+def _restore_generators(env: VecEnv, states: list[dict]) -> None:
+    """Give each of ``env``'s envs the random generator whose bit-generator state is in ``states``."""
+    if len(states) != env.num_envs:
+        raise ValueError(f"it saved the random state of {len(states)} test envs, the run has {env.num_envs}")
+    env.reset()  # a fresh VecEnv applies its seed at its first reset, which would replace the restored generators
+    for index, state in enumerate(states):
+        generator = np.random.Generator(getattr(np.random, state["bit_generator"])())
+        generator.bit_generator.state = state
+        env.set_attr("np_random", generator, indices=index)
