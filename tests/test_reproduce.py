@@ -161,7 +161,7 @@ def test_table_4_1_mpi_batch_scales_the_batch_by_the_workers_and_gets_its_own_ro
     text = page.read_text()
     assert "| A10C10 | 6 | 256 | 0.06 / -40.0" in text and "| A10C10 | 6 | 1536 | 0.50 / -40.0" in text
     assert "/ -30.00 (1 seed, 2 epochs, 18,000 steps) |" in text  # a run from before runs measured their own floor
-    assert "/ -30.00 (1 seed, 2 epochs, 18,000 steps; zero-action 0.12 on the same episodes) |" in text
+    assert "/ -30.00 (1 seed, 2 epochs, 18,000 steps; zero-action 0.12 on the same episodes, beaten in 1 of 1) |" in text
 
 
 def test_the_final_tests_floor_is_the_do_nothing_policy_on_those_very_episodes() -> None:
@@ -228,3 +228,29 @@ def test_table_3_2_ddpg_her_is_baselines_and_mpi_batch_is_its_own_setting() -> N
     # The paper's door epochs were 20 episodes (10 cycles), not baselines' 50 cycles of a non-reach task.
     door = table_3_2.build_specs("DDPG+HER", "DoorOpening-v0", args)
     assert (door.schedule["n_cycles"], plain.schedule["n_cycles"]) == (10, 50)
+
+
+def test_replaying_an_old_runs_test_stream_gives_the_floor_its_final_test_measured(tmp_path: Path) -> None:
+    import replay_floors
+    from common import RunSpec, run_all
+
+    spec = RunSpec(
+        setting="DDPG+HER",
+        algo="aacher",
+        env_id="FetchPush-v4",
+        schedule={"n_epochs": 2, "n_cycles": 1, "n_batches": 1, "n_test_episodes": 3},
+        hyperparams={"buffer_size": 10_000, "batch_size": 32},
+        final_test_episodes=20,
+    )
+    # On seed 5's test env the 20 episodes after 2 tests of 3 have a floor of 0, those after fewer tests 0.1.
+    [record] = run_all([spec], [5], tmp_path / "runs.jsonl", executor="serial")
+    measured = {k: record["metrics"]["final"].pop(k) for k in ("floor_success", "floor_reward")}
+    restarted = json.loads(json.dumps(record))
+    restarted["key"], restarted["wall_time"] = "resumed", 0.0  # as a run that resumed: its process ran for less time
+    old = tmp_path / "old.jsonl"
+    old.write_text(f"{json.dumps(record)}\n{json.dumps(restarted)}\n")
+    assert main_guard(replay_floors.main, [str(old)]) == 0
+    replayed, resumed = (json.loads(line)["metrics"]["final"] for line in old.read_text().splitlines())
+    assert {k: replayed[k] for k in measured} == measured  # the same episodes, replayed after the fact
+    assert "floor_success" not in resumed
+    assert main_guard(replay_floors.main, [str(tmp_path / "none.jsonl")]) == 2

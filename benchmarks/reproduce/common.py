@@ -65,6 +65,9 @@ PRELOAD = (
     "common",
 )
 
+#: a run with seed ``s`` tests on an env seeded ``s + TEST_SEED_OFFSET``
+TEST_SEED_OFFSET = 10_000
+
 # rl-zoo3 keys that describe the schedule or the env, not the model: the RunSpec's schedule replaces them
 _SCHEDULE_KEYS = {"n_timesteps", "policy", "n_envs", "train_freq", "gradient_steps", "normalize", "replay_buffer_class"}
 
@@ -217,7 +220,7 @@ class RunSpec:
         env = make_vec_env(self.env_id, n_envs=self.n_envs, seed=seed)
         if self.normalize:
             env = GoalVecNormalize(env, **BASELINES_NORMALIZE, **keys)
-        eval_env = make_vec_env(self.env_id, n_envs=1, seed=seed + 10_000)
+        eval_env = make_vec_env(self.env_id, n_envs=1, seed=seed + TEST_SEED_OFFSET)
         try:
             model = self._model(env, seed)
             schedule = EpochSchedule(**self.schedule)
@@ -339,7 +342,7 @@ def zero_action_episodes(env: Any, n_episodes: int) -> tuple[float, float]:
     return float(np.mean(successes)), float(np.mean(rewards))
 
 
-def zero_action_floor(env_id: str, n_episodes: int = 100, seed: int = 10_000) -> dict[str, float]:
+def zero_action_floor(env_id: str, n_episodes: int = 100, seed: int = TEST_SEED_OFFSET) -> dict[str, float]:
     """The do-nothing policy's success rate and mean episode reward on the first ``n_episodes`` of a test env of
     ``env_id`` seeded as the runs' test env of seed 0."""
     from stable_baselines3.common.env_util import make_vec_env
@@ -373,6 +376,31 @@ def final_test(model: Any, eval_env: Any, n_episodes: int) -> dict[str, Any]:
         "floor_success": floor_success,
         "floor_reward": floor_reward,
     }
+
+
+def resumed(record: dict[str, Any]) -> bool:
+    """Whether the run of ``record`` resumed from a checkpoint: its process then ran for less time than its curve
+    spans, which counts on from the saved epochs (the first save comes after minutes of training)."""
+    return record["wall_time"] < record["metrics"]["wall_time"][-1]
+
+
+def replayed_final_floor(record: dict[str, Any]) -> tuple[float, float]:
+    """The do-nothing success rate and reward on the final test episodes of the uninterrupted run of ``record``.
+
+    Its test env is rebuilt with the run's seed and stepped with zero actions through the same resets as the run's
+    per-epoch tests, then through the final test's episodes: starts and goals come from the env's random generator
+    alone, so these are the episodes the run was tested on. A run that resumed before its test env's generators
+    were checkpointed drew other ones (:func:`resumed`).
+    """
+    from stable_baselines3.common.env_util import make_vec_env
+
+    import_envs()
+    env = make_vec_env(record["spec"]["env_id"], n_envs=1, seed=record["seed"] + TEST_SEED_OFFSET)
+    for _ in range(record["metrics"]["epochs_run"]):
+        zero_action_episodes(env, record["spec"]["schedule"]["n_test_episodes"])
+    floor = zero_action_episodes(env, record["metrics"]["final"]["episodes"])
+    env.close()
+    return floor
 
 
 def floors(env_ids: Iterable[str], cache: Path, n_episodes: int = 100) -> dict[str, dict[str, float]]:

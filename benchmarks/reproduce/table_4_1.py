@@ -141,12 +141,13 @@ def paired_rows(groups: dict[tuple, list[dict]], envs: Sequence[str], budgets: S
 
 
 def _own_floor(finals: list[dict]) -> str:
-    """The do-nothing success rate on the runs' own final test episodes, for the runs that measured it."""
-    own = [f["floor_success"] for f in finals if "floor_success" in f]
-    if not own:
+    """The do-nothing success rate on the runs' own final test episodes, and in how many runs the policy beat it."""
+    measured = [f for f in finals if "floor_success" in f]
+    if not measured:
         return ""
-    of = f" in {len(own)} of the seeds" if len(own) < len(finals) else ""
-    return f"; zero-action {mean_range(own, 2)} on the same episodes{of}"
+    floor = mean_range([f["floor_success"] for f in measured], 2)
+    beaten = sum(f["success"] > f["floor_success"] for f in measured)
+    return f"; zero-action {floor} on the same episodes, beaten in {beaten} of {len(measured)}"
 
 
 def render(records: list[dict], env_floors: dict[str, dict], page: Path, command: str) -> None:

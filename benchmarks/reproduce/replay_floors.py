@@ -1,0 +1,68 @@
+"""Add to the runs of a results JSONL the do-nothing floor on their own final test episodes, where they lack it.
+
+Runs written before the final test measured that floor itself (``floor_success`` and ``floor_reward`` in
+``metrics.final``) get it here by replaying their test env's stream with zero actions
+(:func:`common.replayed_final_floor`). A run that resumed from a checkpoint before the test env's generators were
+saved with it drew other test episodes, so it is left without. Runs with the same env, seed and test schedule share
+one replay. The file is rewritten atomically.
+
+    python benchmarks/reproduce/replay_floors.py benchmarks/reproduce/runs/table_4_1.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+from common import UsageError, main_guard, replayed_final_floor, resumed
+
+
+def _replayable(record: dict) -> bool:
+    final = record.get("metrics", {}).get("final") if record.get("status") == "ok" else None
+    return bool(final) and "floor_success" not in final and not resumed(record)
+
+
+def add_floors(path: Path) -> tuple[int, int]:
+    """Add the floor to every replayable run in the JSONL ``path``; :return: (runs given a floor, resumed runs left)."""
+    from tqdm import tqdm
+
+    lines = path.read_text().splitlines()
+    records = [json.loads(line) if line.strip() else None for line in lines]
+    todo = [r for r in records if r is not None and _replayable(r)]
+    shared: dict[tuple, tuple[float, float]] = {}
+    for record in tqdm(todo, desc=path.name, unit="run"):
+        stream = (
+            record["spec"]["env_id"],
+            record["seed"],
+            record["metrics"]["epochs_run"],
+            record["spec"]["schedule"]["n_test_episodes"],
+            record["metrics"]["final"]["episodes"],
+        )
+        if stream not in shared:
+            shared[stream] = replayed_final_floor(record)
+        record["metrics"]["final"]["floor_success"], record["metrics"]["final"]["floor_reward"] = shared[stream]
+    left = sum(1 for r in records if r is not None and r.get("metrics", {}).get("final") and resumed(r))
+    temporary = path.with_name(path.name + ".tmp")
+    temporary.write_text("".join(f"{json.dumps(r) if r is not None else line}\n" for r, line in zip(records, lines)))
+    os.replace(temporary, path)
+    return len(todo), left
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("jsonl", nargs="+", help="results files of table_4_1.py or beyond_fetchpush.py")
+    args = parser.parse_args(argv)
+    paths = [Path(p) for p in args.jsonl]
+    missing = [str(p) for p in paths if not p.is_file()]
+    if missing:
+        raise UsageError(f"no such results file: {', '.join(missing)}")
+    for path in paths:
+        added, left = add_floors(path)
+        print(f"{path}: floor added to {added} runs; {left} resumed runs left without")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main_guard(main))
