@@ -360,6 +360,8 @@ def final_test(model: Any, eval_env: Any, n_episodes: int) -> dict[str, Any]:
 
     An episode's start and goal come from the env's random generator alone, so restoring the generator replays the
     same episodes; the pair then differs only by the policy, whatever the run's earlier tests (or a resume) drew.
+    ``eval_env`` must have been reset since it was seeded (a fresh VecEnv seeds itself at its first reset), as
+    :func:`sb3_aacher.epochs.train_epochs` leaves it.
     """
     from sb3_aacher.epochs import evaluate
 

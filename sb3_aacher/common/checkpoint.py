@@ -180,8 +180,10 @@ def load_checkpoint(folder: str | Path, model: BaseAlgorithm, schedule: dict, te
             normalize.obs_rms, normalize.ret_rms = statistics["obs_rms"], statistics["ret_rms"]
         for name, value in state["counters"].items():
             setattr(model, name, value)
-        if test_env is not None and "test_env_random" in state:
-            _restore_generators(test_env, state["test_env_random"])
+        if test_env is not None:
+            test_env.reset()  # a fresh VecEnv applies its seed at its first reset, which would replace restored generators
+            if "test_env_random" in state:
+                _restore_generators(test_env, state["test_env_random"])
         return list(state["records"])
     except (OSError, KeyError, TypeError, ValueError, RuntimeError, pickle.UnpicklingError, EOFError) as error:
         raise ValueError(
@@ -193,7 +195,6 @@ def _restore_generators(env: VecEnv, states: list[dict]) -> None:
     """Give each of ``env``'s envs the random generator whose bit-generator state is in ``states``."""
     if len(states) != env.num_envs:
         raise ValueError(f"it saved the random state of {len(states)} test envs, the run has {env.num_envs}")
-    env.reset()  # a fresh VecEnv applies its seed at its first reset, which would replace the restored generators
     for index, state in enumerate(states):
         generator = np.random.Generator(getattr(np.random, state["bit_generator"])())
         generator.bit_generator.state = state
