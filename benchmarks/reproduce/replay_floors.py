@@ -20,9 +20,12 @@ from pathlib import Path
 from common import UsageError, main_guard, replayed_final_floor, resumed
 
 
-def _replayable(record: dict) -> bool:
-    final = record.get("metrics", {}).get("final") if record.get("status") == "ok" else None
-    return bool(final) and "floor_success" not in final and not resumed(record)
+def _lacks_floor(record: dict | None) -> bool:
+    """Whether ``record`` is a finished run with a final test but no floor on it."""
+    if record is None or record.get("status") != "ok":
+        return False
+    final = record.get("metrics", {}).get("final")
+    return bool(final) and "floor_success" not in final
 
 
 def add_floors(path: Path) -> tuple[int, int]:
@@ -31,7 +34,8 @@ def add_floors(path: Path) -> tuple[int, int]:
 
     lines = path.read_text().splitlines()
     records = [json.loads(line) if line.strip() else None for line in lines]
-    todo = [r for r in records if r is not None and _replayable(r)]
+    todo = [r for r in records if _lacks_floor(r) and not resumed(r)]
+    left = sum(1 for r in records if _lacks_floor(r) and resumed(r))
     shared: dict[tuple, tuple[float, float]] = {}
     for record in tqdm(todo, desc=path.name, unit="run"):
         stream = (
@@ -44,7 +48,6 @@ def add_floors(path: Path) -> tuple[int, int]:
         if stream not in shared:
             shared[stream] = replayed_final_floor(record)
         record["metrics"]["final"]["floor_success"], record["metrics"]["final"]["floor_reward"] = shared[stream]
-    left = sum(1 for r in records if r is not None and r.get("metrics", {}).get("final") and resumed(r))
     temporary = path.with_name(path.name + ".tmp")
     temporary.write_text("".join(f"{json.dumps(r) if r is not None else line}\n" for r, line in zip(records, lines)))
     os.replace(temporary, path)
