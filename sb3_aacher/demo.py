@@ -42,15 +42,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-episodes", type=int, default=10, help="deterministic test episodes per evaluation")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     parser.add_argument("--out", default="runs/demo", help="output folder for the model, curve data and PNG")
+    parser.add_argument(
+        "--num-threads", type=int, default=None, help="torch threads (default: OMP_NUM_THREADS if set, else 1)"
+    )
     args = parser.parse_args(argv)
-    for name in ("steps", "n_actors", "n_critics", "eval_every", "eval_episodes"):
-        if getattr(args, name) < 1:
+    for name in ("steps", "n_actors", "n_critics", "eval_every", "eval_episodes", "num_threads"):
+        if getattr(args, name) is not None and getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')}={getattr(args, name)} must be >= 1")
 
     os.environ.setdefault("MUJOCO_GL", "osmesa")
     import gymnasium as gym
     import gymnasium_robotics
-    import torch as th
     from stable_baselines3 import HerReplayBuffer
     from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.monitor import Monitor
@@ -58,13 +60,14 @@ def main(argv: list[str] | None = None) -> int:
 
     from sb3_aacher import AACHER
     from sb3_aacher.common.normalize import GoalVecNormalize
+    from sb3_aacher.common.threads import set_torch_threads
 
     gym.register_envs(gymnasium_robotics)
     try:
         import aubo_envs  # noqa: F401  (registers the Aubo ids, so --env AuboReach-v0 works too)
     except ImportError:
         pass
-    th.set_num_threads(min(2, os.cpu_count() or 1))
+    set_torch_threads(args.num_threads)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     try:

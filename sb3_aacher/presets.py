@@ -9,6 +9,13 @@ and std, clipped to +-5), an L2 penalty on the actions (``action_l2`` 1.0) and t
 
 :class:`BaselinesDDPG` is that DDPG+HER: AACHER with one actor and one critic, so it has baselines' action penalty,
 clipped target, behaviour policy and separate actor and critic learning rates (the GA tunes both).
+
+The authors' training schedule differs from SB3's (docs/aacher.md, "Two schedules"): baselines runs ``n_batches``
+gradient steps per cycle and then updates the targets once with its polyak, takes the actor's and the critic's
+gradients from the networks before either step, initialises Xavier-uniform with zero biases, and normalises with
+eps 0.01 after clipping raw observations to 200. :func:`authors_schedule` gives the AACHER keywords,
+:data:`AUTHORS_POLICY_KWARGS` the policy keywords and :data:`sb3_aacher.common.normalize.AUTHORS_NORMALIZER` the
+normaliser keywords; the paper's zoo configs use all three.
 """
 
 from __future__ import annotations
@@ -37,6 +44,15 @@ BASELINES_DDPG_HER: dict[str, Any] = {
 #: ``VecNormalize`` keywords: observations only, clipped to +-5 as in baselines
 BASELINES_NORMALIZE: dict[str, Any] = {"norm_obs": True, "norm_reward": False, "clip_obs": 5.0}
 
+#: policy keywords of the authors' initialisation: Xavier-uniform weights, zero biases
+AUTHORS_POLICY_KWARGS: dict[str, Any] = {"weight_init": "xavier_uniform"}
+
+
+def authors_schedule(n_batches: int) -> dict[str, Any]:
+    """AACHER keywords of the authors' schedule with ``n_batches`` gradient steps per cycle: one Polyak update per
+    cycle (``tau`` is then ``1 - polyak`` of baselines, applied once per cycle) and simultaneous gradients."""
+    return {"target_update_interval": max(int(n_batches), 1), "simultaneous_gradients": True}
+
 
 class BaselinesDDPG(AACHER):
     """
@@ -49,7 +65,8 @@ class BaselinesDDPG(AACHER):
     :param env: the environment to learn from
     :param action_l2: weight of the penalty on the squared scaled action in the actor loss
     :param clip_return: clip the TD target to ``[-1/(1-gamma), 0]``
-    :param kwargs: every other keyword of :class:`~sb3_aacher.AACHER` (``n_actors`` and ``n_critics`` are 1)
+    :param kwargs: every other keyword of :class:`~sb3_aacher.AACHER` (``n_actors`` and ``n_critics`` are 1), the
+        authors' schedule among them (``**authors_schedule(n_batches)``, as ``zoo_configs/ddpg_her.yml`` sets it)
     """
 
     def __init__(self, policy: Any, env: Any, *, action_l2: float = 1.0, clip_return: bool = True, **kwargs: Any) -> None:

@@ -3,10 +3,12 @@
 rl-zoo3 has no plugin mechanism: its scripts look algorithms up in ``rl_zoo3.utils.ALGOS``. This entry point adds
 
 - ``aacher``: :class:`sb3_aacher.AACHER`;
-- ``ddpg_her``: :class:`sb3_aacher.presets.BaselinesDDPG` (SB3 DDPG with ``random_eps``, ``noise_eps`` and separate
-  actor and critic learning rates, the algorithm that ``ga-tune --target ddpg_her`` tunes and writes ``best.yaml`` for),
+- ``ddpg_her``: :class:`sb3_aacher.presets.BaselinesDDPG` (baselines' DDPG+HER: AACHER with one actor and one critic,
+  the action L2 penalty and the clipped target, the algorithm that ``ga-tune --target ddpg_her`` tunes and writes
+  ``best.yaml`` for),
 
-registers the Fetch and Aubo env ids, then hands the command line to ``rl_zoo3.cli`` unchanged, so every rl-zoo3 flag works::
+registers the Fetch and Aubo env ids, then hands the command line to ``rl_zoo3.cli``, so every rl-zoo3 flag works
+(``train`` and ``enjoy`` get ``--num-threads 1``, or ``OMP_NUM_THREADS``, unless the command line sets it)::
 
     aacher-zoo train --algo aacher --env FetchPush-v4 -conf zoo_configs/aacher.yml --gym-packages aubo_envs
     aacher-zoo train --algo aacher --env FetchPush-v4   # -conf defaults to the shipped zoo_configs/aacher.yml
@@ -107,6 +109,17 @@ def add_default_config(argv: list[str]) -> list[str]:
     return [*argv, "-conf", str(path)]
 
 
+def add_num_threads(argv: list[str]) -> list[str]:
+    """Add rl-zoo3's ``--num-threads N`` to ``train``/``enjoy`` when the user gave none: N is ``OMP_NUM_THREADS`` if
+    set, else 1 (rl-zoo3's own default is torch's, one thread per core, which collapses throughput here)."""
+    from sb3_aacher.common.threads import torch_threads
+
+    given = any(arg == "--num-threads" or arg.startswith("--num-threads=") for arg in argv)
+    if not argv or argv[0] not in ("train", "enjoy") or given:
+        return list(argv)
+    return [*argv, "--num-threads", str(torch_threads())]
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
@@ -118,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
         print(__doc__)
         return 0
     try:
-        argv = add_default_config(expand_variant(argv))
+        argv = add_num_threads(add_default_config(expand_variant(argv)))
     except ValueError as exc:
         print(f"aacher-zoo: {exc}", file=sys.stderr)
         return 2

@@ -36,7 +36,7 @@ def test_table_3_2_tiny_run_counts_steps_and_resumes(tmp_path: Path) -> None:
     assert record["metrics"]["env_steps"] == [per_epoch * (e + 1) for e in range(runs)]
     assert runs == epochs or record["metrics"]["epochs_to_target"] == runs
     page = (tmp_path / "table_3_2.md").read_text()
-    assert "| DDPG+HER |" in page and "zero-action floor" in page
+    assert "| DDPG+HER, authors' targets |" in page and "zero-action floor" in page
     assert (tmp_path / "img" / "repro_table_3_2_FetchReach-v4.png").stat().st_size > 0
 
     assert main_guard(table_3_2.main, argv) == 0  # resume: the finished (setting, seed) is not run again
@@ -141,12 +141,12 @@ def test_table_4_1_mpi_batch_scales_the_batch_by_the_workers_and_gets_its_own_ro
 
     import table_4_1
 
-    args = argparse.Namespace(epochs=25, n_cycles=15, test_episodes=100, mpi_batch=False)
+    args = argparse.Namespace(epochs=25, n_cycles=15, test_episodes=100, mpi_batch=False, schedule="per-step")
     plain = table_4_1.build_spec("A10C10", "FetchPush-v4", 6, args)
     mpi = table_4_1.build_spec("A10C10", "FetchPush-v4", 6, argparse.Namespace(**{**vars(args), "mpi_batch": True}))
     assert (plain.hyperparams["batch_size"], mpi.hyperparams["batch_size"]) == (256, 1536)
     assert plain.key(0) != mpi.key(0)  # a different run, resumed separately
-    # The committed 6-worker runs keep their keys: the flag changes nothing unless it is given.
+    # The committed 6-worker runs (SB3's per-step schedule) keep their keys: the flag changes nothing unless given.
     committed = {json.loads(line)["key"] for line in (REPRODUCE / "runs" / "table_4_1.jsonl").read_text().splitlines()}
     assert plain.key(0) in committed
 
@@ -159,7 +159,7 @@ def test_table_4_1_mpi_batch_scales_the_batch_by_the_workers_and_gets_its_own_ro
     page = tmp_path / "table_4_1.md"
     table_4_1.render([record(plain, 0.06), record(mpi, 0.5, floor_success=0.12, floor_reward=-44.0)], {}, page, "cmd")
     text = page.read_text()
-    assert "| A10C10 | 6 | 256 | 0.06 / -40.0" in text and "| A10C10 | 6 | 1536 | 0.50 / -40.0" in text
+    assert "| A10C10 | 6 | 256 | per-step | 0.06 / -40.0" in text and "| A10C10 | 6 | 1536 | per-step | 0.50 / -40.0" in text
     assert "/ -30.00 (1 seed, 2 epochs, 18,000 steps) |" in text  # a run from before runs measured their own floor
     assert "/ -30.00 (1 seed, 2 epochs, 18,000 steps; zero-action 0.12 on the same episodes, beaten in 1 of 1) |" in text
 
@@ -205,7 +205,7 @@ def test_table_4_1_pairs_each_ensemble_with_ddpg_her_seed_by_seed(tmp_path: Path
     table_4_1.render(records, {}, page, "cmd")
     text = page.read_text()
     same = "+0.000 (sd 0.000, t -, higher in 0)"  # success and reward are equal in every seed
-    row = f"| A10C10 | FetchReach-v4 | 1 | 256 | 3 | {same} | {same} | +0.020 (sd 0.010, t 3.46, higher in 3) |"
+    row = f"| A10C10 | FetchReach-v4 | 1 | 256 | per-step | 3 | {same} | {same} | +0.020 (sd 0.010, t 3.46, higher in 3) |"
     assert f"{row} -1.000 (sd 0.000, t -, higher in 0 of 2) |" in text
     assert "| A20C20 | FetchReach-v4 |" not in text
     assert "(4 seeds, 3 epochs, 4,500 steps)" in text  # DDPG+HER's cell in the main table
@@ -214,7 +214,9 @@ def test_table_4_1_pairs_each_ensemble_with_ddpg_her_seed_by_seed(tmp_path: Path
 def test_table_3_2_ddpg_her_is_baselines_and_mpi_batch_is_its_own_setting() -> None:
     import argparse
 
-    args = argparse.Namespace(epochs=40, n_cycles=None, n_batches=None, n_envs=4, raw_goals=False, mpi_batch=False)
+    args = argparse.Namespace(
+        epochs=40, n_cycles=None, n_batches=None, n_envs=4, raw_goals=False, mpi_batch=False, schedule="authors"
+    )
     plain = table_3_2.build_specs("GA+DDPG+HER", "FetchPush-v4", args)
     mpi = table_3_2.build_specs("GA+DDPG+HER", "FetchPush-v4", argparse.Namespace(**{**vars(args), "mpi_batch": True}))
     # Baselines' action penalty and clipped target: without them DDPG+HER never learned FetchPush.

@@ -1,6 +1,9 @@
 # DDPG+HER with the GA-found hyperparameters of the dissertation's Table 3.1 (GA+DDPG+HER), in rl-zoo3's format:
 #   aacher-zoo train --algo ddpg_her --env FetchPush-v4 -conf zoo_configs/ddpg_her_ga.yml
-# Table 3.1 gives baselines' polyak p; SB3's tau = 1 - p. The rest of the setup is zoo_configs/ddpg_her.yml's.
+# Table 3.1 gives baselines' polyak p; SB3's tau = 1 - p. The rest of the setup is zoo_configs/ddpg_her.yml's,
+# the authors' schedule included: tau is applied once per cycle (target_update_interval = gradient_steps), so the
+# GA's polyak means what it meant in the authors' code. Drop target_update_interval and simultaneous_gradients for
+# SB3's update after every gradient step (docs/aacher.md, "Two schedules").
 
 FetchPush-v4: &ga-fetch   # column "GA (all envs but Aubo)": gamma 0.928, polyak 0.484, random_eps 0.1, noise_eps 0.597
   n_timesteps: 250000
@@ -20,10 +23,12 @@ FetchPush-v4: &ga-fetch   # column "GA (all envs but Aubo)": gamma 0.928, polyak
   learning_starts: 0
   train_freq: [100, step]
   gradient_steps: 40
-  normalize: "dict(norm_obs=True, norm_reward=False, clip_obs=5.0)"
+  target_update_interval: 40   # one Polyak update per cycle, as the authors' code
+  simultaneous_gradients: true
+  normalize: "dict(norm_obs=True, norm_reward=False, clip_obs=5.0, raw_clip_obs=200.0, std_eps=0.01)"
   replay_buffer_class: HerReplayBuffer
   replay_buffer_kwargs: "dict(goal_selection_strategy='future', n_sampled_goal=4)"
-  policy_kwargs: "dict(net_arch=[256, 256, 256])"
+  policy_kwargs: "dict(net_arch=[256, 256, 256], weight_init='xavier_uniform')"
 
 FetchSlide-v4:
   <<: *ga-fetch

@@ -43,7 +43,7 @@ from common import (  # noqa: E402
     plot_curves,
     run_all,
     write_page,
-    zoo_hyperparams,
+    zoo_model_and_normalize,
 )
 
 ENV_ID = "FetchPush-v4"
@@ -107,8 +107,10 @@ def build_spec(setting: str, args: argparse.Namespace) -> RunSpec:
     common = {"setting": setting, "env_id": ENV_ID, "threshold": THRESHOLD, "final_test_episodes": args.final_episodes}
     if setting in CANDIDATES:
         config_file, changes, utd = CANDIDATES[setting]
-        hyperparams = {**zoo_hyperparams(config_file, ENV_ID), **changes}
         schedule["n_batches"] = round(utd * STEPS_PER_CYCLE)
+        # the candidates were measured with SB3's per-step target schedule, which they keep
+        base, _ = zoo_model_and_normalize(config_file, ENV_ID, "per-step", schedule["n_batches"])
+        hyperparams = {**base, **changes}
         return RunSpec(algo="aacher", schedule=schedule, hyperparams=hyperparams, **common)
     schedule["n_batches"] = STEPS_PER_CYCLE
     if setting == "DDPG+HER (rl-zoo)":

@@ -74,6 +74,16 @@ _SCHEDULE_KEYS = {"n_timesteps", "policy", "n_envs", "train_freq", "gradient_ste
 # RunSpec fields that say where and how often a run checkpoints, not what it computes: not part of its key
 _CHECKPOINT_FIELDS = ("checkpoint_dir", "checkpoint_interval")
 
+# RunSpec fields added after results were recorded, with the default that the older runs had: hashed only away from it
+_LATER_FIELDS = {"normalize": True, "normalize_kwargs": None}
+
+#: ``--schedule`` choices: the authors' (one Polyak update per cycle, simultaneous gradients, Xavier-uniform weights,
+#: baselines' normaliser: the zoo configs' keys) or SB3's per-gradient-step schedule that the earlier rows ran
+SCHEDULES = ("authors", "per-step")
+
+# the zoo-config keys of the authors' schedule, dropped for ``--schedule per-step``
+_AUTHORS_KEYS = ("target_update_interval", "simultaneous_gradients")
+
 
 class UsageError(Exception):
     """Bad command-line input: the scripts print it and exit with status 2."""
@@ -100,6 +110,35 @@ def zoo_hyperparams(config_file: str, env_id: str) -> dict[str, Any]:
     if env_id not in configs:
         raise UsageError(f"{config_file} has no entry for {env_id}; it has {', '.join(configs)}")
     return {key: parse_zoo_value(value) for key, value in configs[env_id].items() if key not in _SCHEDULE_KEYS}
+
+
+def zoo_model_and_normalize(
+    config_file: str, env_id: str, schedule: str, n_batches: int
+) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """The model keywords of ``zoo_configs/<config_file>`` for ``env_id`` under the ``schedule`` (of
+    :data:`SCHEDULES`) with ``n_batches`` gradient steps per cycle, and the ``GoalVecNormalize`` keywords (``None``:
+    :data:`sb3_aacher.presets.BASELINES_NORMALIZE`, what the per-step rows ran with).
+
+    ``authors``: the targets are updated once per cycle (``target_update_interval = n_batches``), with the config's
+    other authors' options; ``per-step``: those keys are dropped, so the keywords are exactly the earlier rows'.
+    """
+    if schedule not in SCHEDULES:
+        raise UsageError(f"--schedule {schedule!r}: choose from {', '.join(SCHEDULES)}")
+    hyperparams = zoo_hyperparams(config_file, env_id)
+    if schedule == "per-step":
+        for key in _AUTHORS_KEYS:
+            hyperparams.pop(key, None)
+        hyperparams["policy_kwargs"] = {k: v for k, v in hyperparams.get("policy_kwargs", {}).items() if k != "weight_init"}
+        return hyperparams, None
+    hyperparams["target_update_interval"] = max(n_batches, 1)
+    with open(ZOO_CONFIGS / config_file) as f:
+        normalize = parse_zoo_value(yaml.safe_load(f)[env_id]["normalize"])
+    return hyperparams, normalize
+
+
+def schedule_label(record: dict[str, Any]) -> str:
+    """``"authors'"`` for a run with the authors' schedule (simultaneous gradients), ``"per-step"`` for SB3's."""
+    return "authors'" if record["spec"]["hyperparams"].get("simultaneous_gradients") else "per-step"
 
 
 def zoo_gradient_steps(config_file: str, env_id: str) -> int:
@@ -138,6 +177,7 @@ class RunSpec:
         +-5 clip; ``("observation",)`` leaves the goals raw
     :param normalize: wrap the training env in :class:`~sb3_aacher.common.normalize.GoalVecNormalize` (rl-zoo3's
         Fetch configurations for TQC do not normalise)
+    :param normalize_kwargs: its keywords (``None``: :data:`sb3_aacher.presets.BASELINES_NORMALIZE`)
     :param checkpoint_dir: where the run checkpoints itself between epochs and resumes from (one folder per
         seed in it, :meth:`checkpoint_path`); ``None``: no checkpoints
     :param checkpoint_interval: seconds of training between two checkpoints
@@ -155,6 +195,7 @@ class RunSpec:
     action_noise: float | None = None
     norm_obs_keys: tuple[str, ...] | None = None
     normalize: bool = True
+    normalize_kwargs: dict[str, Any] | None = None
     checkpoint_dir: str | None = None
     checkpoint_interval: float = 300.0
 
@@ -166,7 +207,9 @@ class RunSpec:
     def config_hash(self) -> str:
         """A short hash of everything but the setting's name: a changed schedule is a different run."""
         # Fields added later are hashed only away from their defaults, so that older results keep their keys.
-        config = {k: v for k, v in self.record().items() if k != "setting" and (k, v) != ("normalize", True)}
+        config = {
+            k: v for k, v in self.record().items() if k != "setting" and not (k in _LATER_FIELDS and _LATER_FIELDS[k] == v)
+        }
         return hashlib.sha1(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()[:10]
 
     def key(self, seed: int) -> str:
@@ -207,19 +250,19 @@ class RunSpec:
 
     def __call__(self, params: dict[str, Any], seed: int) -> tuple[float, dict[str, Any]]:
         """Train with ``seed``; fitness is the last test success rate, metrics the per-epoch curves."""
-        import torch
         from stable_baselines3.common.env_util import make_vec_env
 
         from sb3_aacher.common.normalize import GoalVecNormalize
+        from sb3_aacher.common.threads import set_torch_threads
         from sb3_aacher.epochs import EpochSchedule, first_epoch_reaching, history_curves, train_epochs
         from sb3_aacher.presets import BASELINES_NORMALIZE
 
-        torch.set_num_threads(1)
+        set_torch_threads()  # 1, or OMP_NUM_THREADS
         import_envs()
         keys = {"norm_obs_keys": list(self.norm_obs_keys)} if self.norm_obs_keys else {}
         env = make_vec_env(self.env_id, n_envs=self.n_envs, seed=seed)
         if self.normalize:
-            env = GoalVecNormalize(env, **BASELINES_NORMALIZE, **keys)
+            env = GoalVecNormalize(env, **(self.normalize_kwargs or BASELINES_NORMALIZE), **keys)
         eval_env = make_vec_env(self.env_id, n_envs=1, seed=seed + TEST_SEED_OFFSET)
         try:
             model = self._model(env, seed)
@@ -519,6 +562,13 @@ def add_common_arguments(parser: argparse.ArgumentParser, *, default_envs: str, 
     parser.add_argument("--out", default=out, help=f"results folder: JSONL, markdown, PNG (default {out})")
     parser.add_argument("--report-only", action="store_true", help="run nothing; rewrite the page from the JSONL")
     parser.add_argument("--timeout", type=float, default=None, help="seconds per run before it is killed (default none)")
+    parser.add_argument(
+        "--schedule",
+        default="authors",
+        choices=SCHEDULES,
+        help="authors: one target update per cycle, simultaneous gradients, Xavier init, baselines' normaliser (the zoo "
+        "configs); per-step: SB3's target update after every gradient step, as the earlier rows (default authors)",
+    )
 
 
 def parse_seeds(text: str) -> list[int]:

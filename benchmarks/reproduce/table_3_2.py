@@ -15,7 +15,8 @@ Settings (``--settings``):
 An off-policy epoch is baselines': ``n_cycles`` (10 for the reach tasks and, as the paper's counts show, DoorOpening;
 50 otherwise) x [2 episodes per worker, then 40 gradient steps], then 10 deterministic test episodes. A run stops at
 its first epoch with a test success rate >= 0.85 (that epoch is the table's number) or after ``--epochs``. Env steps
-and episodes count all ``--n-envs`` workers. Results go to ``<out>/table_3_2.jsonl`` (a rerun resumes), the page to
+and episodes count all ``--n-envs`` workers. ``--schedule`` (``authors``, the default, or ``per-step``) is the target
+schedule of the two DDPG+HER settings (``DDPG`` is SB3's, per step); each schedule is a row of its own. Results go to ``<out>/table_3_2.jsonl`` (a rerun resumes), the page to
 ``--page`` with plots beside it in ``img/repro_table_3_2_<env>.png``.
 """
 
@@ -43,9 +44,10 @@ from common import (  # noqa: E402
     parse_seeds,
     plot_curves,
     run_all,
+    schedule_label,
     write_page,
     zoo_gradient_steps,
-    zoo_hyperparams,
+    zoo_model_and_normalize,
 )
 
 SETTINGS = ("DDPG+HER", "GA+DDPG+HER", "DDPG", "PPO", "A2C")
@@ -57,8 +59,8 @@ MPI_BATCH = " (MPI batch)"
 
 
 def base_setting(setting: str) -> str:
-    """The setting's name without the suffixes of ``--raw-goals`` and ``--mpi-batch``."""
-    return setting.removesuffix(MPI_BATCH).removesuffix(RAW_GOALS)
+    """The setting's name without the target schedule and the suffixes of ``--raw-goals`` and ``--mpi-batch``."""
+    return setting.split(", ")[0].removesuffix(MPI_BATCH).removesuffix(RAW_GOALS)
 
 
 #: Tables 3.2-3.5 (averages of 10 runs): episodes, env steps (per worker), epochs, seconds (rounded); the paper's
@@ -140,16 +142,22 @@ def build_specs(setting: str, env_id: str, args: argparse.Namespace) -> RunSpec:
     if setting in ("PPO", "A2C"):
         return RunSpec(algo=setting.lower(), her=False, **common)
     if setting == "DDPG":
-        baselines = zoo_hyperparams("ddpg_her.yml", env_id)
+        # SB3's DDPG has none of the authors' options: the per-step keywords are the baselines values it takes
+        baselines, _ = zoo_model_and_normalize("ddpg_her.yml", env_id, "per-step", schedule["n_batches"])
         keep = ("learning_rate", "buffer_size", "batch_size", "gamma", "tau", "learning_starts", "policy_kwargs")
         hyperparams, algo, extra = {key: baselines[key] for key in keep}, "ddpg", {"her": False, "action_noise": 0.2}
     else:
         config = "ddpg_her.yml" if setting == "DDPG+HER" else "ddpg_her_ga.yml"
-        hyperparams, algo, extra = zoo_hyperparams(config, env_id), "baselines_ddpg", {}
+        hyperparams, normalize_kwargs = zoo_model_and_normalize(config, env_id, args.schedule, schedule["n_batches"])
+        algo, extra = "baselines_ddpg", {"normalize_kwargs": normalize_kwargs}
     if args.mpi_batch:  # one gradient step over every worker's batch, as the authors' MPI gradient averaging
         hyperparams["batch_size"] *= args.n_envs
         common["setting"] += MPI_BATCH
     return RunSpec(algo=algo, hyperparams=hyperparams, **extra, **common)
+
+
+def on_policy(record: dict) -> bool:
+    return record["spec"]["algo"] in ("ppo", "a2c")
 
 
 def epoch_shape(spec: dict, metrics: dict) -> str:
@@ -177,7 +185,12 @@ def summarise(records: list[dict]) -> dict:
 
 def render(records: list[dict], env_floors: dict[str, dict], page: Path, command: str) -> None:
     """Write the tables and plots of every finished (setting, env) in ``records`` to ``page``."""
-    groups = latest_groups(records, "setting", "env")
+    records = [{**r, "schedule": schedule_label(r)} for r in records]
+    # an off-policy setting under each target schedule is a row of its own (on-policy ones have no targets)
+    groups = {
+        (setting if on_policy(members[0]) else f"{setting}, {schedule} targets", env): members
+        for (setting, env, schedule), members in latest_groups(records, "setting", "env", "schedule").items()
+    }
     envs = sorted({env for _, env in groups}, key=lambda e: (not e.startswith("Fetch"), e))
     sections = [
         f"- machine: {machine_line()}",

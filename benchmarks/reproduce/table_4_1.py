@@ -4,7 +4,10 @@
 
 Every setting is :class:`sb3_aacher.AACHER` with the dissertation's setup (``zoo_configs/aacher.yml``: lr 1e-3,
 gamma 0.98, tau 0.05, action_l2 1, clipped returns, noise_eps 0.2, random_eps 0.3, 3 x 256, HER future k=4,
-observations normalised); ``DDPG+HER`` is its A1C1 (one actor, one critic), i.e. baselines' DDPG+HER.
+observations normalised); ``DDPG+HER`` is its A1C1 (one actor, one critic), i.e. baselines' DDPG+HER. With
+``--schedule authors`` (the default) the targets are updated once per cycle, with the authors' gradient order,
+initialisation and normaliser (the config's keys); ``--schedule per-step`` is SB3's update after every gradient step,
+the schedule of the rows run before 2026-12-17. The page gives each schedule its own rows (column ``targets``).
 
 An epoch is 15 cycles x [2 episodes of 50 steps per worker, then 15 gradient steps], then 10 test episodes; after
 ``--epochs`` (25) the numbers in the table come from ``--test-episodes`` (100) more deterministic test episodes.
@@ -41,9 +44,10 @@ from common import (  # noqa: E402
     parse_seeds,
     plot_curves,
     run_all,
+    schedule_label,
     write_page,
     zoo_gradient_steps,
-    zoo_hyperparams,
+    zoo_model_and_normalize,
 )
 
 #: setting -> (actors, critics)
@@ -80,14 +84,16 @@ PAPER = {
 def build_spec(setting: str, env_id: str, n_envs: int, args: argparse.Namespace) -> RunSpec:
     """The :class:`RunSpec` of ``setting`` on ``env_id`` with ``n_envs`` workers."""
     n_actors, n_critics = SETTINGS[setting]
-    hyperparams = {**zoo_hyperparams("aacher.yml", env_id), "n_actors": n_actors, "n_critics": n_critics}
+    n_batches = zoo_gradient_steps("aacher.yml", env_id)
+    hyperparams, normalize_kwargs = zoo_model_and_normalize("aacher.yml", env_id, args.schedule, n_batches)
+    hyperparams.update(n_actors=n_actors, n_critics=n_critics)
     if args.mpi_batch:  # one gradient step over every worker's batch, as MPI gradient averaging
         hyperparams["batch_size"] *= n_envs
     schedule = {
         "n_epochs": args.epochs,
         "n_cycles": args.n_cycles,
         "episodes_per_cycle": 2,
-        "n_batches": zoo_gradient_steps("aacher.yml", env_id),
+        "n_batches": n_batches,
         "n_test_episodes": 10,
     }
     return RunSpec(
@@ -98,6 +104,7 @@ def build_spec(setting: str, env_id: str, n_envs: int, args: argparse.Namespace)
         hyperparams=hyperparams,
         n_envs=n_envs,
         final_test_episodes=args.test_episodes,
+        normalize_kwargs=normalize_kwargs,
     )
 
 
@@ -118,19 +125,21 @@ def _paired_cell(diff: np.ndarray, n_seeds: int) -> str:
     return f"{diff.mean():+.3f} (sd {sd:.3f}, t {t}, higher in {int((diff > 0).sum())}{n})"
 
 
-def paired_rows(groups: dict[tuple, list[dict]], envs: Sequence[str], budgets: Sequence[tuple[int, int]]) -> list[list[str]]:
+def paired_rows(
+    groups: dict[tuple, list[dict]], envs: Sequence[str], budgets: Sequence[tuple[int, int, str]]
+) -> list[list[str]]:
     """Each ensemble against DDPG+HER on the seeds both ran: a seed gives both the same test episodes, so the
     per-seed differences (ensemble minus DDPG+HER) test the paper's claims that ensembles learn faster and reach a
-    higher Q."""
+    higher Q. A budget is (workers, batch, target schedule): runs are paired within one."""
     rows = []
-    for (n_envs, batch), env_id in itertools.product(budgets, envs):
-        base = {r["seed"]: _paired_values(r) for r in groups.get(("DDPG+HER", env_id, n_envs, batch), [])}
+    for budget, env_id in itertools.product(budgets, envs):
+        base = {r["seed"]: _paired_values(r) for r in groups.get(("DDPG+HER", env_id, *budget), [])}
         for setting in (s for s in SETTINGS if s != "DDPG+HER"):
-            runs = {r["seed"]: _paired_values(r) for r in groups.get((setting, env_id, n_envs, batch), [])}
+            runs = {r["seed"]: _paired_values(r) for r in groups.get((setting, env_id, *budget), [])}
             seeds = sorted(set(base) & set(runs))
             if len(seeds) < 2:
                 continue
-            cells = [setting, env_id, str(n_envs), str(batch), str(len(seeds))]
+            cells = [setting, env_id, *map(str, budget), str(len(seeds))]
             for metric in ("success", "reward", "test_q_mean", "first_epoch"):
                 # a seed where either never reached 0.85 has no first epoch to compare
                 pairs = [(runs[s][metric], base[s][metric]) for s in seeds]
@@ -151,17 +160,18 @@ def _own_floor(finals: list[dict]) -> str:
 
 
 def render(records: list[dict], env_floors: dict[str, dict], page: Path, command: str) -> None:
-    """Write the table and plots of every finished (setting, env, workers, batch) in ``records`` to ``page``."""
-    records = [{**r, "batch": r["spec"]["hyperparams"]["batch_size"]} for r in records]
-    groups = latest_groups(records, "setting", "env", "n_envs", "batch")
-    envs = sorted({env for _, env, _, _ in groups}, key=lambda e: (e.startswith("Fetch"), e))
-    budgets = sorted({(n, b) for _, _, n, b in groups})
+    """Write the table and plots of every finished (setting, env, workers, batch, target schedule) in ``records`` to
+    ``page``."""
+    records = [{**r, "batch": r["spec"]["hyperparams"]["batch_size"], "schedule": schedule_label(r)} for r in records]
+    groups = latest_groups(records, "setting", "env", "n_envs", "batch", "schedule")
+    envs = sorted({key[1] for key in groups}, key=lambda e: (e.startswith("Fetch"), e))
+    budgets = sorted({key[2:] for key in groups})
     rows = []
-    for n_envs, batch in budgets:
+    for budget in budgets:
         for setting in SETTINGS:
-            row = [setting, str(n_envs), str(batch)]
+            row = [setting, *map(str, budget)]
             for env_id in envs:
-                members = groups.get((setting, env_id, n_envs, batch), [])
+                members = groups.get((setting, env_id, *budget), [])
                 if not members:
                     row.append("not run")
                     continue
@@ -181,7 +191,7 @@ def render(records: list[dict], env_floors: dict[str, dict], page: Path, command
         for env_id in envs:
             values = PAPER[setting].get("AuboReach" if env_id.startswith("AuboReach") else env_id)
             cells.append(" / ".join(str(v) for v in values) if values else "-")
-        paper_rows.append([setting, "6 (225,000 steps)", "256 per worker, MPI-averaged", *cells])
+        paper_rows.append([setting, "6 (225,000 steps)", "256 per worker, MPI-averaged", "authors'", *cells])
 
     sections = [
         f"- machine: {machine_line()}",
@@ -196,9 +206,9 @@ def render(records: list[dict], env_floors: dict[str, dict], page: Path, command
             if env_id in env_floors
         ),
         "\n### Ours\n",
-        markdown_table(["setting", "workers", "batch", *envs], rows),
+        markdown_table(["setting", "workers", "batch", "targets", *envs], rows),
         "\n### Paper (Table 4.1, 20 runs)\n",
-        markdown_table(["setting", "workers", "batch", *envs], paper_rows),
+        markdown_table(["setting", "workers", "batch", "targets", *envs], paper_rows),
     ]
     paired = paired_rows(groups, envs, budgets)
     if paired:
@@ -208,16 +218,17 @@ def render(records: list[dict], env_floors: dict[str, dict], page: Path, command
             "episodes), its standard deviation, the paired t statistic, and in how many seeds the ensemble is higher. "
             "For the first epoch whose test reached 0.85, negative is faster, and only seeds where both reached it count.\n",
             markdown_table(
-                ["setting", "env", "workers", "batch", "seeds", "success", "reward", "mean test Q", "first epoch at 0.85"],
+                ["setting", "env", "workers", "batch", "targets", "seeds", "success", "reward", "mean test Q"]
+                + ["first epoch at 0.85"],
                 paired,
             ),
         ]
     for env_id in envs:
         runs = {
-            f"{s}, {n} worker(s)" + (f", batch {b}" if b != 256 else ""): groups[(s, env_id, n, b)]
-            for n, b in budgets
+            f"{s}, {n} worker(s)" + (f", batch {b}" if b != 256 else "") + f", {sch} targets": groups[(s, env_id, n, b, sch)]
+            for n, b, sch in budgets
             for s in SETTINGS
-            if (s, env_id, n, b) in groups
+            if (s, env_id, n, b, sch) in groups
         }
         for metric in ("success", "reward"):
             image = page.parent / "img" / f"repro_table_4_1_{env_id}_{metric}.png"

@@ -18,16 +18,19 @@ from typing import Any
 from ga_tune.errors import ConfigError
 from ga_tune.space import IntGene, SearchSpace
 from ga_tune.targets.base import Params, TargetSpec, require_known_genes
-from ga_tune.targets.ddpg_her import DEFAULTS, GENES, paper_space, sb3_keywords
+from ga_tune.targets.ddpg_her import DEFAULTS, GENES, _dict_literal, paper_space, sb3_keywords
 from ga_tune.targets.rl import (
     RL_PRELOAD,
     RLSettings,
     add_rl_arguments,
+    add_schedule_argument,
     is_goal_env,
     make_envs,
     merged,
     off_policy_keywords,
+    policy_keywords,
     run_epochs,
+    schedule_keywords,
     start_worker_torch,
     zoo_common,
 )
@@ -52,6 +55,7 @@ def parse_count(name: str, value: Any) -> int | tuple[int, int]:
 
 def _add_arguments(parser: Any) -> None:
     add_rl_arguments(parser)
+    add_schedule_argument(parser)
     parser.add_argument("--n-actors", default="10", help="actors D: a count (fixed) or LOW:HIGH (tuned) (default 10)")
     parser.add_argument("--n-critics", default="10", help="critics P: a count (fixed) or LOW:HIGH (tuned) (default 10)")
     parser.add_argument("--action-l2", type=float, default=1.0, help="L2 penalty on the actions (default 1.0)")
@@ -114,10 +118,11 @@ class AACHERFitness:
             n_critics=choices["n_critics"],
             action_l2=self.action_l2,
             clip_return=choices["clip_return"],
-            policy_kwargs={"net_arch": list(settings.net_arch), "layer_norm": choices["layer_norm"]},
+            policy_kwargs=policy_keywords(settings, layer_norm=choices["layer_norm"]),
             seed=seed,
             device=settings.device,
             **off_policy_keywords(settings, her),
+            **schedule_keywords(settings),
             **sb3_keywords(merged(params, DEFAULTS)),
         )
         try:
@@ -137,7 +142,7 @@ class AACHERFitness:
             action_l2=self.action_l2,
             clip_return=choices["clip_return"],
         )
-        config["policy_kwargs"] = f"dict(net_arch={list(settings.net_arch)}, layer_norm={choices['layer_norm']})"
+        config["policy_kwargs"] = _dict_literal(policy_keywords(settings, layer_norm=choices["layer_norm"]))
         return {settings.env: config}
 
 

@@ -19,11 +19,14 @@ from ga_tune.targets.rl import (
     RL_PRELOAD,
     RLSettings,
     add_rl_arguments,
+    add_schedule_argument,
     is_goal_env,
     make_envs,
     merged,
     off_policy_keywords,
+    policy_keywords,
     run_epochs,
+    schedule_keywords,
     start_worker_torch,
     zoo_common,
 )
@@ -67,10 +70,11 @@ class DDPGHERFitness:
         model = BaselinesDDPG(
             "MultiInputPolicy" if her else "MlpPolicy",
             env,
-            policy_kwargs={"net_arch": list(self.settings.net_arch)},
+            policy_kwargs=policy_keywords(self.settings),
             seed=seed,
             device=self.settings.device,
             **off_policy_keywords(self.settings, her),
+            **schedule_keywords(self.settings),
             **sb3_keywords(merged(params, DEFAULTS)),
         )
         try:
@@ -83,8 +87,18 @@ class DDPGHERFitness:
         """rl-zoo3 hyperparameters (algorithm class: :class:`sb3_aacher.presets.BaselinesDDPG`)."""
         config = zoo_common(self.settings, her=True)
         config.update(sb3_keywords(merged(params, DEFAULTS)))
-        config["policy_kwargs"] = f"dict(net_arch={list(self.settings.net_arch)})"
+        config["policy_kwargs"] = _dict_literal(policy_keywords(self.settings))
         return {self.settings.env: config}
+
+
+def _dict_literal(keywords: dict[str, Any]) -> str:
+    """``{"a": 1, "b": "x"}`` -> ``"dict(a=1, b='x')"``, rl-zoo3's form of a dict in its YAML."""
+    return "dict(" + ", ".join(f"{key}={value!r}" for key, value in keywords.items()) + ")"
+
+
+def _add_arguments(parser: Any) -> None:
+    add_rl_arguments(parser)
+    add_schedule_argument(parser)
 
 
 def _make(**options: Any) -> DDPGHERFitness:
@@ -95,7 +109,7 @@ TARGET = TargetSpec(
     name="ddpg_her",
     summary="GA+DDPG+HER: baselines DDPG + HER, fitness 1 / epochs to a success rate of 0.85; needs --env",
     make=_make,
-    add_arguments=add_rl_arguments,
+    add_arguments=_add_arguments,
     default_space=lambda **options: paper_space(),
     check_space=lambda space, **options: require_known_genes(space, GENES, "ddpg_her"),
     preload=RL_PRELOAD + ("sb3_aacher.presets",),

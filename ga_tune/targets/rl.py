@@ -6,6 +6,12 @@ there within ``max_epochs`` scores ``unreached_fitness``: 0 by default, or ``1/m
 (which cannot tell "reached at the last epoch" from "never reached"). Metrics keep the whole curve: success rate,
 test reward, env steps over all envs, wall time and mean Q per epoch.
 
+Training schedule (``--schedule`` of ``ddpg_her`` and ``aacher``): ``authors`` (the default) is the authors'
+baselines code: the targets are Polyak-updated once per cycle, after its ``n_batches`` gradient steps (so the
+``polyak`` gene is their per-cycle polyak), both gradients come from the networks before either step, the weights are
+Xavier-uniform with zero biases, and the normaliser is baselines' (raw observations clipped to 200, std floored at
+0.01). ``per-step`` is SB3's: ``tau = 1 - polyak`` after every gradient step.
+
 torch, SB3 and the envs are imported inside the calls only, never when ``ga-tune`` starts.
 """
 
@@ -22,6 +28,9 @@ from ga_tune.targets.base import Params
 RL_PRELOAD = ("torch", "stable_baselines3", "gymnasium", "gymnasium_robotics", "sb3_aacher.epochs")
 
 HER_REPLAY_KWARGS = {"goal_selection_strategy": "future", "n_sampled_goal": 4}
+
+#: ``--schedule`` choices
+SCHEDULES = ("authors", "per-step")
 
 
 def add_rl_arguments(parser: Any) -> None:
@@ -54,6 +63,17 @@ def add_rl_arguments(parser: Any) -> None:
     parser.add_argument("--device", default="cpu", help="torch device of each evaluation (default cpu)")
 
 
+def add_schedule_argument(parser: Any) -> None:
+    """``--schedule``, for the targets that build DDPG+HER themselves (``ddpg_her``, ``aacher``)."""
+    parser.add_argument(
+        "--schedule",
+        default="authors",
+        choices=SCHEDULES,
+        help="authors: one target update per cycle (polyak per cycle), simultaneous gradients, Xavier init, baselines' "
+        "normaliser; per-step: SB3's target update after every gradient step (default authors)",
+    )
+
+
 @dataclass(frozen=True)
 class RLSettings:
     """The RL options, validated (picklable; travels to the workers inside the target)."""
@@ -73,6 +93,7 @@ class RLSettings:
     unreached_fitness: float | str = 0.0
     net_arch: tuple[int, ...] = (256, 256, 256)
     device: str = "cpu"
+    schedule: str = "per-step"
 
     @classmethod
     def from_options(cls, options: dict[str, Any], target: str) -> RLSettings:
@@ -94,6 +115,7 @@ class RLSettings:
             unreached_fitness=_unreached(options["unreached_fitness"]),
             net_arch=tuple(options["net_arch"]),
             device=options["device"],
+            schedule=options.get("schedule", "per-step"),  # the sb3 target has no --schedule: SB3's own
         )
         for name in (
             "n_envs",
@@ -110,6 +132,8 @@ class RLSettings:
             raise ConfigError(f"n_cycles={settings.n_cycles} must be >= 1")
         if settings.n_batches < 0:
             raise ConfigError(f"n_batches={settings.n_batches} must be >= 0")
+        if settings.schedule not in SCHEDULES:
+            raise ConfigError(f"schedule={settings.schedule!r} must be one of {', '.join(SCHEDULES)}")
         if not 0.0 < settings.threshold <= 1.0:
             raise ConfigError(f"threshold={settings.threshold} must be a success rate in (0, 1]")
         return settings
@@ -119,6 +143,10 @@ class RLSettings:
         from sb3_aacher.epochs import default_n_cycles
 
         return self.n_cycles or default_n_cycles(self.env)
+
+    @property
+    def authors(self) -> bool:
+        return self.schedule == "authors"
 
     def unreached(self) -> float:
         return 1.0 / self.max_epochs if self.unreached_fitness == "1/max_epochs" else float(self.unreached_fitness)
@@ -150,13 +178,13 @@ def make_envs(settings: RLSettings, seed: int, *, normalize: bool) -> tuple[Any,
     """The training VecEnv (``VecNormalize`` on observations if ``normalize``) and a separate test VecEnv."""
     from stable_baselines3.common.env_util import make_vec_env
 
-    from sb3_aacher.common.normalize import GoalVecNormalize
+    from sb3_aacher.common.normalize import AUTHORS_NORMALIZER, GoalVecNormalize
     from sb3_aacher.presets import BASELINES_NORMALIZE
 
     import_env_modules(settings)
     env = make_vec_env(settings.env, n_envs=settings.n_envs, seed=seed)
     if normalize:
-        env = GoalVecNormalize(env, **BASELINES_NORMALIZE)
+        env = GoalVecNormalize(env, **BASELINES_NORMALIZE, **(AUTHORS_NORMALIZER if settings.authors else {}))
     eval_env = make_vec_env(settings.env, n_envs=1, seed=seed + 10_000)
     return env, eval_env
 
@@ -200,11 +228,26 @@ def off_policy_keywords(settings: RLSettings, her: bool) -> dict[str, Any]:
     return keywords
 
 
-def start_worker_torch() -> None:
-    """One torch thread per evaluation: on a small machine, oversubscribed threads collapse throughput."""
-    import torch
+def schedule_keywords(settings: RLSettings) -> dict[str, Any]:
+    """The AACHER keywords of the ``--schedule`` (``policy_kwargs`` apart: :func:`policy_keywords`)."""
+    from sb3_aacher.presets import authors_schedule
 
-    torch.set_num_threads(1)
+    return authors_schedule(settings.n_batches) if settings.authors else {}
+
+
+def policy_keywords(settings: RLSettings, **extra: Any) -> dict[str, Any]:
+    """``policy_kwargs``: the network, ``extra`` and the ``--schedule``'s initialisation."""
+    from sb3_aacher.presets import AUTHORS_POLICY_KWARGS
+
+    return {"net_arch": list(settings.net_arch), **extra, **(AUTHORS_POLICY_KWARGS if settings.authors else {})}
+
+
+def start_worker_torch() -> None:
+    """One torch thread per evaluation (or ``OMP_NUM_THREADS``): on a small machine, oversubscribed threads collapse
+    throughput."""
+    from sb3_aacher.common.threads import set_torch_threads
+
+    set_torch_threads()
 
 
 def zoo_common(settings: RLSettings, her: bool) -> dict[str, Any]:
@@ -223,7 +266,9 @@ def zoo_common(settings: RLSettings, her: bool) -> dict[str, Any]:
         "learning_starts": 0,
         "train_freq": [steps_per_cycle, "step"],
         "gradient_steps": settings.n_batches,
-        "normalize": "dict(norm_obs=True, norm_reward=False, clip_obs=5.0)",
+        "normalize": "dict(norm_obs=True, norm_reward=False, clip_obs=5.0"
+        + (", raw_clip_obs=200.0, std_eps=0.01)" if settings.authors else ")"),
+        **schedule_keywords(settings),
     }
     if her:
         config["replay_buffer_class"] = "HerReplayBuffer"

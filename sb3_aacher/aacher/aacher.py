@@ -1,4 +1,4 @@
-"""AACHER: Averaged Actors and Critics with Hindsight Experience Replay."""
+"""AACHER: Assorted Actor-Critic deep reinforcement learning with Hindsight Experience Replay."""
 
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ def _check_spaces(env: Any) -> None:
 
 class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
     """
-    AACHER: Averaged Actors and Critics with Hindsight Experience Replay.
+    AACHER: Assorted Actor-Critic deep reinforcement learning with Hindsight Experience Replay.
 
     DDPG with D actors and P critics, every network an independent MLP with its own Polyak-averaged target. Only the
     outputs are averaged: the action is ``mu_avg(s) = (1/D) sum_i mu_i(s)``, the value ``Q_avg(s, a) = (1/P) sum_j Q_j``.
@@ -52,11 +52,18 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
     ``-Q_avg(s, mu_avg(s)) + action_l2 * mean(mu_avg(s)^2)``. With ``n_actors=n_critics=1`` and ``action_l2=0`` it is
     SB3's DDPG. Combine it with ``HerReplayBuffer`` for goal-conditioned tasks.
 
-    Paper: Aly, "Multi-actor multi-critic deep deterministic reinforcement learning with a novel Q-ensemble method"
-    (dissertation, chapter 4; the A{D}C{P} settings A10C10 and A20C20). Builds on SB3's TD3 (used DDPG-style: no policy
-    delay, no target smoothing) and on OpenAI baselines' DDPG+HER for the exploration, the action penalty and the
-    clipped target. Both ensembles are vectorised (:mod:`sb3_aacher.common.ensemble`): the cost of D and P members is
-    a few batched matrix products, not a Python loop.
+    Paper: A. Sehgal, "Deep Reinforcement Learning for Robotic Tasks: Manipulation and Sensor Odometry", PhD
+    dissertation, University of Nevada, Reno, 2022, chapter 4, "AACHER: Assorted Actor-Critic Deep Reinforcement
+    Learning with Hindsight Experience Replay" (the A{D}C{P} settings A10C10 and A20C20). Builds on SB3's TD3 (used
+    DDPG-style: no policy delay, no target smoothing) and on OpenAI baselines' DDPG+HER (the authors' code) for the
+    exploration, the action penalty, the clipped target and, as options, its training schedule. Both ensembles are
+    vectorised (:mod:`sb3_aacher.common.ensemble`): the cost of D and P members is a few batched matrix products, not a
+    Python loop.
+
+    Two target schedules: SB3's (``target_update_interval=1``: ``target <- (1 - tau) target + tau online`` after every
+    gradient step) and the authors' (baselines runs ``n_batches`` gradient steps per cycle, then one Polyak update with
+    its ``polyak = 1 - tau``: ``target_update_interval=n_batches``). ``simultaneous_gradients=True`` is the authors'
+    order of the two losses: both gradients from the parameters before either step.
 
     :param policy: the policy model (``MlpPolicy`` or ``MultiInputPolicy``)
     :param env: the environment to learn from (if registered in Gym, can be str)
@@ -67,6 +74,8 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
     :param learning_starts: steps of uniformly random actions before learning starts
     :param batch_size: minibatch size of each gradient step
     :param tau: soft update coefficient of the targets (baselines' ``polyak`` p is ``1 - tau``)
+    :param target_update_interval: update the targets every this many gradient steps, counted across ``train`` calls
+        (as SB3's DQN): 1 is SB3's schedule, and the gradient steps per cycle give the authors' schedule
     :param gamma: discount factor
     :param train_freq: update the model every ``train_freq`` steps, or a tuple like ``(2, "episode")``
     :param gradient_steps: gradient steps after each rollout (``-1``: as many as env steps collected)
@@ -74,6 +83,8 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
     :param n_critics: number of critics P
     :param action_l2: weight of the penalty on the squared (scaled) average action in the actor loss
     :param clip_return: clip the TD target to ``[-1/(1-gamma), 0]``, valid for rewards in [-1, 0] as in HER tasks
+    :param simultaneous_gradients: take the actor's gradient from the critics before their step, as the authors' code
+        does; ``False`` (SB3's TD3 order) steps the critics first and the actor loss sees the updated critics
     :param noise_eps: std of the Gaussian exploration noise in the scaled action space; ``None`` for none (then
         ``action_noise`` may be given instead)
     :param random_eps: probability of a uniformly random exploration action, per env and step
@@ -113,6 +124,7 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
         learning_starts: int = 100,
         batch_size: int = 256,
         tau: float = 0.05,
+        target_update_interval: int = 1,
         gamma: float = 0.98,
         train_freq: int | tuple[int, str] = 1,
         gradient_steps: int = 1,
@@ -120,6 +132,7 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
         n_critics: int = 10,
         action_l2: float = 1.0,
         clip_return: bool = False,
+        simultaneous_gradients: bool = False,
         noise_eps: float | None = 0.2,
         random_eps: float = 0.3,
         action_noise: ActionNoise | None = None,
@@ -139,10 +152,13 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
         self.n_critics = _check_count("n_critics", n_critics)
         if isinstance(action_l2, bool) or not isinstance(action_l2, numbers.Real) or action_l2 < 0:
             raise ValueError(f"{action_l2=} must be a number >= 0")
-        if not isinstance(clip_return, bool):
-            raise ValueError(f"{clip_return=} must be True or False")
+        for name, flag in (("clip_return", clip_return), ("simultaneous_gradients", simultaneous_gradients)):
+            if not isinstance(flag, bool):
+                raise ValueError(f"{name}={flag!r} must be True or False")
+        self.target_update_interval = _check_count("target_update_interval", target_update_interval)
         self.action_l2 = float(action_l2)
         self.clip_return = clip_return
+        self.simultaneous_gradients = simultaneous_gradients
         self.random_eps = check_probability("random_eps", random_eps)
         self.noise_eps = noise_eps
 
@@ -195,6 +211,9 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
         # Without a positive reward the return lies in [-1/(1-gamma), 0] (baselines' clip_return with clip_pos_returns).
         clip_low = -1.0 / (1.0 - self.gamma)
+        # The actor loss is differentiated for the actor's trainable parameters only, so the critics' requires_grad
+        # flags (a user's frozen layers included) are never touched and the critics' weights get no gradient from it.
+        actor_params = [p for group in self.actor.optimizer.param_groups for p in group["params"] if p.requires_grad]
 
         actor_losses, critic_losses, q_means = [], [], []
         for _ in range(gradient_steps):
@@ -214,19 +233,21 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
             critic_loss = F.mse_loss(self.critic(data.observations, data.actions), target_q)
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
-            self.critic.optimizer.step()
+            if not self.simultaneous_gradients:  # SB3's order: the actor loss below sees the stepped critics
+                self.critic.optimizer.step()
 
-            # The actor loss needs gradients through the critics, not of their weights.
             actions = self.actor(data.observations)
-            self.critic.requires_grad_(False)
             q_pi = self.critic(data.observations, actions)
-            self.critic.requires_grad_(True)
             actor_loss = -q_pi.mean() + self.action_l2 * actions.pow(2).mean()
-            self.actor.optimizer.zero_grad()
-            actor_loss.backward()
-            self.actor.optimizer.step()
+            if actor_params:
+                for param, grad in zip(actor_params, th.autograd.grad(actor_loss, actor_params)):
+                    param.grad = grad
+                self.actor.optimizer.step()
+            if self.simultaneous_gradients:  # the authors' order: both gradients came from the unstepped networks
+                self.critic.optimizer.step()
 
-            self._polyak_update()
+            if self._n_updates % self.target_update_interval == 0:
+                self._polyak_update()
 
             critic_losses.append(critic_loss.detach())
             actor_losses.append(actor_loss.detach())

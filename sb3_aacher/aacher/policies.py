@@ -12,7 +12,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Combine
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_aacher.common.ensemble import EnsembleMLP
+from sb3_aacher.common.ensemble import EnsembleMLP, check_weight_init
 
 
 def _check_arch(net_arch: Any) -> list[int]:
@@ -37,6 +37,7 @@ class EnsembleActor(BasePolicy):
     :param activation_fn: activation class
     :param layer_norm: layer normalisation in the hidden layers
     :param normalize_images: divide image observations by 255
+    :param weight_init: initialisation of the linear layers (``"default"`` or baselines' ``"xavier_uniform"``)
     """
 
     def __init__(
@@ -50,6 +51,7 @@ class EnsembleActor(BasePolicy):
         activation_fn: type[nn.Module] = nn.ReLU,
         layer_norm: bool = False,
         normalize_images: bool = True,
+        weight_init: str = "default",
     ):
         super().__init__(
             observation_space,
@@ -63,8 +65,18 @@ class EnsembleActor(BasePolicy):
         self.features_dim = features_dim
         self.activation_fn = activation_fn
         self.layer_norm = layer_norm
+        self.weight_init = weight_init
         action_dim = get_action_dim(self.action_space)
-        self.mu = EnsembleMLP(n_actors, features_dim, action_dim, net_arch, activation_fn, layer_norm, squash_output=True)
+        self.mu = EnsembleMLP(
+            n_actors,
+            features_dim,
+            action_dim,
+            net_arch,
+            activation_fn,
+            layer_norm,
+            squash_output=True,
+            weight_init=weight_init,
+        )
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -75,6 +87,7 @@ class EnsembleActor(BasePolicy):
                 features_dim=self.features_dim,
                 activation_fn=self.activation_fn,
                 layer_norm=self.layer_norm,
+                weight_init=self.weight_init,
                 features_extractor=self.features_extractor,
             )
         )
@@ -105,6 +118,7 @@ class EnsembleCritic(BaseModel):
     :param layer_norm: layer normalisation in the hidden layers
     :param normalize_images: divide image observations by 255
     :param share_features_extractor: whether the extractor is the actor's (its gradient then stays with the actor)
+    :param weight_init: initialisation of the linear layers (``"default"`` or baselines' ``"xavier_uniform"``)
     """
 
     features_extractor: BaseFeaturesExtractor
@@ -121,6 +135,7 @@ class EnsembleCritic(BaseModel):
         layer_norm: bool = False,
         normalize_images: bool = True,
         share_features_extractor: bool = False,
+        weight_init: str = "default",
     ):
         super().__init__(
             observation_space, action_space, features_extractor=features_extractor, normalize_images=normalize_images
@@ -128,7 +143,9 @@ class EnsembleCritic(BaseModel):
         self.n_critics = n_critics
         self.share_features_extractor = share_features_extractor
         action_dim = get_action_dim(self.action_space)
-        self.q_net = EnsembleMLP(n_critics, features_dim + action_dim, 1, net_arch, activation_fn, layer_norm)
+        self.q_net = EnsembleMLP(
+            n_critics, features_dim + action_dim, 1, net_arch, activation_fn, layer_norm, weight_init=weight_init
+        )
 
     def all_q_values(self, obs: PyTorchObs, actions: th.Tensor) -> th.Tensor:
         """:return: every member's Q-value, ``(P, B, 1)``"""
@@ -157,6 +174,8 @@ class AACHERPolicy(BasePolicy):
     :param optimizer_class: optimizer class, one instance over all actors and one over all critics
     :param optimizer_kwargs: its keyword arguments, excluding the learning rate (Adam defaults to ``fused=True``)
     :param share_features_extractor: share the actor's features extractor with the critics
+    :param weight_init: initialisation of every linear layer: ``"default"`` (``nn.Linear``'s) or ``"xavier_uniform"``
+        (the authors' baselines code: Xavier-uniform weights, zero biases)
     """
 
     actor: EnsembleActor
@@ -180,6 +199,7 @@ class AACHERPolicy(BasePolicy):
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         share_features_extractor: bool = False,
+        weight_init: str = "default",
     ):
         super().__init__(
             observation_space,
@@ -200,6 +220,7 @@ class AACHERPolicy(BasePolicy):
         self.activation_fn = activation_fn
         self.layer_norm = layer_norm
         self.share_features_extractor = share_features_extractor
+        self.weight_init = check_weight_init(weight_init)
         self._build(lr_schedule)
 
     def _net_kwargs(self, features_extractor: BaseFeaturesExtractor | None) -> dict[str, Any]:
@@ -210,6 +231,7 @@ class AACHERPolicy(BasePolicy):
             activation_fn=self.activation_fn,
             layer_norm=self.layer_norm,
             normalize_images=self.normalize_images,
+            weight_init=self.weight_init,
         )
         return self._update_features_extractor(kwargs, features_extractor)
 
@@ -257,6 +279,7 @@ class AACHERPolicy(BasePolicy):
                 features_extractor_class=self.features_extractor_class,
                 features_extractor_kwargs=self.features_extractor_kwargs,
                 share_features_extractor=self.share_features_extractor,
+                weight_init=self.weight_init,
             )
         )
         return data

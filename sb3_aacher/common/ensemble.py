@@ -12,27 +12,46 @@ import math
 import torch as th
 from torch import nn
 
+#: weight initialisations of :class:`EnsembleLinear`: ``"default"`` is ``nn.Linear``'s, ``"xavier_uniform"`` baselines'
+WEIGHT_INITS = ("default", "xavier_uniform")
+
+
+def check_weight_init(weight_init: str) -> str:
+    """Return ``weight_init`` if it is one of :data:`WEIGHT_INITS`, else raise a ``ValueError`` that names it."""
+    if weight_init not in WEIGHT_INITS:
+        raise ValueError(f"{weight_init=} must be one of {', '.join(map(repr, WEIGHT_INITS))}")
+    return weight_init
+
 
 class EnsembleLinear(nn.Module):
     """``E`` independent affine layers, ``y_e = x_e W_e + b_e``.
 
-    Each member is initialised exactly as ``nn.Linear`` would initialise it (uniform in ``+-1/sqrt(in)``).
+    With ``weight_init="default"`` each member is initialised exactly as ``nn.Linear`` would initialise it (weights
+    and biases uniform in ``+-1/sqrt(in)``); with ``"xavier_uniform"`` as OpenAI baselines' HER initialises its dense
+    layers (``tf.contrib.layers.xavier_initializer``: weights uniform in ``+-sqrt(6/(in+out))``, biases zero).
 
     :param n_members: number of independent layers E
     :param in_features: input width
     :param out_features: output width
+    :param weight_init: one of :data:`WEIGHT_INITS`
     """
 
-    def __init__(self, n_members: int, in_features: int, out_features: int):
+    def __init__(self, n_members: int, in_features: int, out_features: int, weight_init: str = "default"):
         super().__init__()
         self.n_members = n_members
         self.in_features = in_features
         self.out_features = out_features
+        self.weight_init = check_weight_init(weight_init)
         self.weight = nn.Parameter(th.empty(n_members, in_features, out_features))
         self.bias = nn.Parameter(th.empty(n_members, 1, out_features))
         self.reset_parameters()
 
     def reset_parameters(self) -> None:
+        if self.weight_init == "xavier_uniform":
+            bound = math.sqrt(6.0 / (self.in_features + self.out_features))
+            nn.init.uniform_(self.weight, -bound, bound)
+            nn.init.zeros_(self.bias)
+            return
         bound = 1.0 / math.sqrt(self.in_features)
         nn.init.uniform_(self.weight, -bound, bound)
         nn.init.uniform_(self.bias, -bound, bound)
@@ -79,6 +98,7 @@ class EnsembleMLP(nn.Module):
     :param activation_fn: activation class, as in SB3
     :param layer_norm: normalise each hidden layer before its activation
     :param squash_output: apply ``tanh`` to the output
+    :param weight_init: initialisation of the linear layers, one of :data:`WEIGHT_INITS`
     """
 
     def __init__(
@@ -90,18 +110,19 @@ class EnsembleMLP(nn.Module):
         activation_fn: type[nn.Module] = nn.ReLU,
         layer_norm: bool = False,
         squash_output: bool = False,
+        weight_init: str = "default",
     ):
         super().__init__()
         self.n_members = n_members
         layers: list[nn.Module] = []
         widths = [input_dim, *net_arch]
         for width_in, width_out in zip(widths[:-1], widths[1:]):
-            layers.append(EnsembleLinear(n_members, width_in, width_out))
+            layers.append(EnsembleLinear(n_members, width_in, width_out, weight_init))
             if layer_norm:
                 layers.append(EnsembleLayerNorm(n_members, width_out))
             # In place: the affine output is not needed by its own backward, so ReLU may overwrite it.
             layers.append(nn.ReLU(inplace=True) if activation_fn is nn.ReLU else activation_fn())
-        layers.append(EnsembleLinear(n_members, widths[-1], output_dim))
+        layers.append(EnsembleLinear(n_members, widths[-1], output_dim, weight_init))
         if squash_output:
             layers.append(nn.Tanh())
         self.net = nn.Sequential(*layers)
