@@ -53,12 +53,11 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "osmesa")
     import gymnasium as gym
     import gymnasium_robotics
-    from stable_baselines3 import HerReplayBuffer
     from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from sb3_aacher import AACHER
+    from sb3_aacher import AACHER, FastHerReplayBuffer
     from sb3_aacher.common.normalize import GoalVecNormalize
     from sb3_aacher.common.threads import set_torch_threads
 
@@ -86,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         env,
         n_actors=args.n_actors,
         n_critics=args.n_critics,
-        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_class=FastHerReplayBuffer,
         replay_buffer_kwargs=dict(n_sampled_goal=4, goal_selection_strategy="future"),
         learning_starts=300,
         gamma=0.95,

@@ -44,7 +44,8 @@ DEFAULT_CONFIGS = {"aacher": "aacher.yml", "ddpg_her": "ddpg_her.yml"}
 
 
 def register_algorithms() -> None:
-    """Add ``aacher`` and ``ddpg_her`` to rl-zoo3's algorithm table, and its ``normalize`` to goal-aware (idempotent).
+    """Add ``aacher`` and ``ddpg_her`` to rl-zoo3's algorithm table, its ``normalize`` to goal-aware, and
+    ``FastHerReplayBuffer`` to the names a config's ``replay_buffer_class`` may use (idempotent).
 
     rl-zoo3 builds ``VecNormalize`` by name in its experiment manager; :class:`GoalVecNormalize` is the same for
     non-goal envs, and for goal envs keeps a fixed desired goal from collapsing HER's relabelled goals.
@@ -52,13 +53,15 @@ def register_algorithms() -> None:
     import rl_zoo3.exp_manager
     from rl_zoo3.utils import ALGOS
 
-    from sb3_aacher import AACHER
+    from sb3_aacher import AACHER, FastHerReplayBuffer
     from sb3_aacher.common.normalize import GoalVecNormalize
     from sb3_aacher.presets import BaselinesDDPG
 
     ALGOS["aacher"] = AACHER
     ALGOS["ddpg_her"] = BaselinesDDPG
     rl_zoo3.exp_manager.VecNormalize = GoalVecNormalize
+    # rl-zoo3 evals a config's replay_buffer_class in its experiment manager's namespace
+    rl_zoo3.exp_manager.FastHerReplayBuffer = FastHerReplayBuffer
 
 
 def register_envs() -> None:

@@ -30,7 +30,7 @@ FetchReach-v4: &aacher-paper
   target_update_interval: 15   # one Polyak update per cycle, as the authors' code
   simultaneous_gradients: true
   normalize: "dict(norm_obs=True, norm_reward=False, clip_obs=5.0, raw_clip_obs=200.0, std_eps=0.01)"
-  replay_buffer_class: HerReplayBuffer
+  replay_buffer_class: FastHerReplayBuffer
   replay_buffer_kwargs: "dict(goal_selection_strategy='future', n_sampled_goal=4)"
   policy_kwargs: "dict(net_arch=[256, 256, 256], layer_norm=False, weight_init='xavier_uniform')"
 

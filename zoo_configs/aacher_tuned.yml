@@ -32,6 +32,6 @@ FetchPush-v4:
   train_freq: [100, step]
   gradient_steps: 40
   normalize: "dict(norm_obs=True, norm_reward=False, clip_obs=5.0)"
-  replay_buffer_class: HerReplayBuffer
+  replay_buffer_class: FastHerReplayBuffer
   replay_buffer_kwargs: "dict(goal_selection_strategy='future', n_sampled_goal=4)"
   policy_kwargs: "dict(net_arch=[256, 256, 256])"

@@ -227,10 +227,10 @@ class RunSpec:
         return Path(self.checkpoint_dir) / re.sub(r"[^A-Za-z0-9.+-]+", "_", self.key(seed))
 
     def _model(self, env: Any, seed: int) -> Any:
-        from stable_baselines3 import A2C, DDPG, PPO, HerReplayBuffer
+        from stable_baselines3 import A2C, DDPG, PPO
         from stable_baselines3.common.noise import NormalActionNoise
 
-        from sb3_aacher import AACHER
+        from sb3_aacher import AACHER, FastHerReplayBuffer
         from sb3_aacher.presets import BaselinesDDPG
 
         classes = {"baselines_ddpg": BaselinesDDPG, "aacher": AACHER, "ddpg": DDPG, "ppo": PPO, "a2c": A2C}
@@ -240,7 +240,8 @@ class RunSpec:
             classes["tqc"] = TQC
         kwargs = copy.deepcopy(self.hyperparams)  # SB3 edits the nested dicts it is given
         if self.algo in ("baselines_ddpg", "aacher", "ddpg", "tqc"):
-            kwargs["replay_buffer_class"] = HerReplayBuffer if self.her else None
+            # batches equal to SB3's HerReplayBuffer's under the same seed, faster (docs/results/her_sampling.md)
+            kwargs["replay_buffer_class"] = FastHerReplayBuffer if self.her else None
             if not self.her:
                 kwargs.pop("replay_buffer_kwargs", None)
         if self.action_noise is not None:

@@ -12,12 +12,13 @@ Settings (``--settings``):
 - ``PPO``, ``A2C``: SB3's defaults; one epoch is as many env steps as an off-policy epoch (SB3 rounds up to whole
   rollouts: PPO's are 2048 steps, so its epochs are longer; the env-step column is exact)
 
-An off-policy epoch is baselines': ``n_cycles`` (10 for the reach tasks and, as the paper's counts show, DoorOpening;
-50 otherwise) x [2 episodes per worker, then 40 gradient steps], then 10 deterministic test episodes. A run stops at
-its first epoch with a test success rate >= 0.85 (that epoch is the table's number) or after ``--epochs``. Env steps
-and episodes count all ``--n-envs`` workers. ``--schedule`` (``authors``, the default, or ``per-step``) is the target
-schedule of the two DDPG+HER settings (``DDPG`` is SB3's, per step); each schedule is a row of its own. Results go to ``<out>/table_3_2.jsonl`` (a rerun resumes), the page to
-``--page`` with plots beside it in ``img/repro_table_3_2_<env>.png``.
+An off-policy epoch is baselines': ``n_cycles`` (10 for the reach tasks and, as the paper's counts show,
+DoorOpening; 50 otherwise) x [2 episodes per worker, then 40 gradient steps], then 10 deterministic test episodes. A
+run stops at its first epoch with a test success rate >= 0.85 (that epoch is the table's number) or after
+``--epochs``. Env steps and episodes count all ``--n-envs`` workers. ``--schedule`` (``authors``, the default, or
+``per-step``) is the target schedule of the two DDPG+HER settings (``DDPG`` is SB3's, per step); each schedule is a
+row of its own. Results go to ``<out>/table_3_2.jsonl`` (a rerun resumes), the page to ``--page`` with plots beside
+it in ``img/repro_table_3_2_<env>.png``.
 """
 
 from __future__ import annotations

@@ -121,7 +121,7 @@ class AACHERFitness:
             policy_kwargs=policy_keywords(settings, layer_norm=choices["layer_norm"]),
             seed=seed,
             device=settings.device,
-            **off_policy_keywords(settings, her),
+            **off_policy_keywords(settings, her, fast_her=True),
             **schedule_keywords(settings),
             **sb3_keywords(merged(params, DEFAULTS)),
         )
@@ -134,7 +134,7 @@ class AACHERFitness:
     def best_config(self, params: Params) -> dict[str, Any]:
         """rl-zoo3 hyperparameters for ``sb3_aacher.AACHER``."""
         settings, choices = self._choices(params)
-        config = zoo_common(settings, her=True)
+        config = zoo_common(settings, her=True, fast_her=True)
         config.update(sb3_keywords(merged(params, DEFAULTS)))
         config.update(
             n_actors=choices["n_actors"],

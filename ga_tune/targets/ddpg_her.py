@@ -73,7 +73,7 @@ class DDPGHERFitness:
             policy_kwargs=policy_keywords(self.settings),
             seed=seed,
             device=self.settings.device,
-            **off_policy_keywords(self.settings, her),
+            **off_policy_keywords(self.settings, her, fast_her=True),
             **schedule_keywords(self.settings),
             **sb3_keywords(merged(params, DEFAULTS)),
         )
@@ -85,7 +85,7 @@ class DDPGHERFitness:
 
     def best_config(self, params: Params) -> dict[str, Any]:
         """rl-zoo3 hyperparameters (algorithm class: :class:`sb3_aacher.presets.BaselinesDDPG`)."""
-        config = zoo_common(self.settings, her=True)
+        config = zoo_common(self.settings, her=True, fast_her=True)
         config.update(sb3_keywords(merged(params, DEFAULTS)))
         config["policy_kwargs"] = _dict_literal(policy_keywords(self.settings))
         return {self.settings.env: config}

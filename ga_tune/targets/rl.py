@@ -218,13 +218,20 @@ def run_epochs(model: Any, eval_env: Any, settings: RLSettings) -> tuple[float, 
     return fitness, metrics
 
 
-def off_policy_keywords(settings: RLSettings, her: bool) -> dict[str, Any]:
-    """Constructor keywords every off-policy RL target shares: replay buffer (HER for goal envs), batch, no warm-up."""
-    from stable_baselines3 import HerReplayBuffer
+def off_policy_keywords(settings: RLSettings, her: bool, *, fast_her: bool = False) -> dict[str, Any]:
+    """Constructor keywords every off-policy RL target shares: replay buffer (HER for goal envs), batch, no warm-up.
+
+    :param fast_her: :class:`sb3_aacher.FastHerReplayBuffer` (the same batches, faster; ``best.yaml`` then needs
+        ``aacher-zoo``) instead of SB3's ``HerReplayBuffer``
+    """
+    if fast_her:
+        from sb3_aacher import FastHerReplayBuffer as her_buffer
+    else:
+        from stable_baselines3 import HerReplayBuffer as her_buffer
 
     keywords: dict[str, Any] = {"buffer_size": settings.buffer_size, "batch_size": settings.batch_size, "learning_starts": 0}
     if her:
-        keywords.update(replay_buffer_class=HerReplayBuffer, replay_buffer_kwargs=dict(HER_REPLAY_KWARGS))
+        keywords.update(replay_buffer_class=her_buffer, replay_buffer_kwargs=dict(HER_REPLAY_KWARGS))
     return keywords
 
 
@@ -250,7 +257,7 @@ def start_worker_torch() -> None:
     set_torch_threads()
 
 
-def zoo_common(settings: RLSettings, her: bool) -> dict[str, Any]:
+def zoo_common(settings: RLSettings, her: bool, *, fast_her: bool = False) -> dict[str, Any]:
     """The rl-zoo3 keys every RL target writes to ``best.yaml`` (episode length T from the env spec)."""
     import gymnasium as gym
 
@@ -271,7 +278,7 @@ def zoo_common(settings: RLSettings, her: bool) -> dict[str, Any]:
         **schedule_keywords(settings),
     }
     if her:
-        config["replay_buffer_class"] = "HerReplayBuffer"
+        config["replay_buffer_class"] = "FastHerReplayBuffer" if fast_her else "HerReplayBuffer"
         config["replay_buffer_kwargs"] = "dict(goal_selection_strategy='future', n_sampled_goal=4)"
     return config
 
