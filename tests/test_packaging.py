@@ -35,6 +35,7 @@ def test_the_wheel_ships_every_module_the_assets_and_the_zoo_configs(tmp_path: P
     expected = {path.relative_to(ROOT).as_posix() for package in PACKAGES for path in (ROOT / package).rglob("*.py")}
     expected |= {path.relative_to(ROOT).as_posix() for path in (ROOT / "aubo_envs" / "assets").glob("*.xml")}
     expected |= {f"sb3_aacher/zoo_configs/{path.name}" for path in (ROOT / "zoo_configs").glob("*.yml")}
+    expected |= {f"{package}/py.typed" for package in PACKAGES}  # PEP 561: the packages' type hints are for users
     assert expected - names == set()  # a package missing from pyproject's list would show up here
 
     # Installed from the wheel, away from the checkout, aacher-zoo's default configs are the shipped ones.
