@@ -23,13 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_description  # noqa: E402
 from _page import write_page  # noqa: E402
 
-BUSY = (
-    "import torch\n"
-    "torch.set_num_threads(2)\n"
-    "a = torch.randn(1024, 1024)\n"
-    "while True:\n"
-    "    a = torch.tanh(a @ a)\n"
-)
+BUSY = "import torch\ntorch.set_num_threads(2)\na = torch.randn(1024, 1024)\nwhile True:\n    a = torch.tanh(a @ a)\n"
 
 
 def run_demo(threads: int, busy: bool, timeout: float | None, extra: list[str]) -> float | None:

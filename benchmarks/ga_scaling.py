@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import tempfile
@@ -34,7 +35,7 @@ from ga_tune.benchmark_functions import (  # noqa: E402
     trap,
 )
 from ga_tune.config import TuneConfig  # noqa: E402
-from ga_tune.engine import GeneticAlgorithm  # noqa: E402
+from ga_tune.engine import PAPER, GeneticAlgorithm  # noqa: E402
 from ga_tune.executors import EvalTask, ProcessExecutor  # noqa: E402
 from ga_tune.journal import Journal  # noqa: E402
 from ga_tune.report import plot_progress, progress_table  # noqa: E402
@@ -110,6 +111,31 @@ def waiting_speedup() -> tuple[float, float]:
     return times[0], times[1]
 
 
+def executor_speedups(worker_counts: list[int], evaluations: int) -> list[tuple[str, str, int, float, float]]:
+    """Wall time of ``evaluations`` tasks per executor, fitness and worker count, after a warm-up task per worker
+    (forkservers started): ``(executor, fitness, workers, seconds, start-up seconds)``. Dask is a local cluster of
+    worker processes, started once per worker count; its start-up is timed apart."""
+    from ga_tune.executors import DaskExecutor
+
+    fitnesses = {"CPU-bound (0.3 s)": "cpu_bound_onemax", "sleeping (0.25 s)": "sleepy_onemax"}
+    rows = []
+    for kind in ("process", "dask"):
+        for workers in worker_counts:
+            executor = (
+                ProcessExecutor(workers=workers) if kind == "process" else DaskExecutor(address="local", workers=workers)
+            )
+            try:
+                for label, function in fitnesses.items():
+                    target = PythonFunction(function=f"ga_tune.benchmark_functions:{function}")
+                    list(executor.run([EvalTask(-1 - i, target, {"b0": 1}, (0,)) for i in range(workers)]))  # warm-up
+                    begin = time.perf_counter()
+                    list(executor.run([EvalTask(i, target, {"b0": 1}, (0,)) for i in range(evaluations)]))
+                    rows.append((kind, label, workers, time.perf_counter() - begin, executor.startup_seconds))
+            finally:
+                executor.close()
+    return rows
+
+
 def search_quality(seeds: int) -> list[tuple[str, float, float, float, float, int]]:
     rows = []
     problems = [
@@ -120,7 +146,7 @@ def search_quality(seeds: int) -> list[tuple[str, float, float, float, float, in
     for name, space, fitness in problems:
         ga_best, random_best = [], []
         for seed in range(seeds):
-            ga = GeneticAlgorithm(space, population=30, generations=50, seed=seed)
+            ga = GeneticAlgorithm(space, generations=50, seed=seed, **PAPER)  # the settings the page states
             while not ga.finished:
                 for c in ga.ask():
                     ga.tell(c.eval_id, fitness(space.decode(c.genome), c.seed)[0])
@@ -138,6 +164,8 @@ def main() -> None:
     parser.add_argument("--evaluations", type=int, default=20, help="evaluations for the overhead measurement")
     parser.add_argument("--seeds", type=int, default=10, help="seeds for GA vs random search")
     parser.add_argument("--repeats", type=int, default=3, help="repeats of each timing; the best is reported")
+    parser.add_argument("--workers", default="1,2", help="worker counts of the executor table (1,2,4,8 on a bigger machine)")
+    parser.add_argument("--no-real", action="store_true", help="skip the real ddpg_her evaluation (a quick look)")
     parser.add_argument("--out", default=str(ROOT / "docs" / "results" / "ga_scaling.md"))
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as directory:
@@ -147,10 +175,11 @@ def main() -> None:
         one, two = speedup(tmp, args.repeats)
         records = Journal(tmp / "w2-0" / "journal.jsonl").records()
     wait_one, wait_two = waiting_speedup()
-    real = real_evaluation()
+    executors = executor_speedups(sorted({1, *(int(w) for w in args.workers.split(","))}), 16)
+    real = math.nan if args.no_real else real_evaluation()
     quality = search_quality(args.seeds)
 
-    onemax_ga = GeneticAlgorithm(bit_space(64), population=30, generations=50, seed=0)
+    onemax_ga = GeneticAlgorithm(bit_space(64), generations=50, seed=0, **PAPER)
     history = []
     while not onemax_ga.finished:
         for c in onemax_ga.ask():
@@ -205,9 +234,24 @@ def main() -> None:
         f"{wait_two:.2f} s with 2: a speed-up of {wait_one / wait_two:.2f}, so the executor itself runs the workers "
         "concurrently; on CPU-bound work the speed-up is bounded by the idle cores.",
         "",
+        "## Executors: process and Dask, by number of workers (16 evaluations, after a warm-up)",
+        "",
+        "Dask is a local cluster of worker processes (`--executor dask --dask-address local`), each evaluation isolated "
+        "in a child of its worker, started once for all 16 evaluations; its start-up is listed apart.",
+        "",
+        "| executor | fitness | workers | wall time (s) | speed-up over 1 worker | start-up (s) |",
+        "| --- | --- | --- | --- | --- | --- |",
+        *[
+            f"| {kind} | {label} | {w} | {t:.2f} | "
+            f"{next(t1 for k1, l1, w1, t1, _ in executors if (k1, l1, w1) == (kind, label, 1)) / t:.2f} | {up:.1f} |"
+            for kind, label, w, t, up in executors
+        ],
+        "",
         f"## GA vs random search at equal budget ({30 + 50 * 10} evaluations, {args.seeds} seeds)",
         "",
-        "Steady-state GA, population 30, 50 iterations of 5 pairs, rank pressure 1.5, uniform crossover, mutation 0.1.",
+        "Steady-state GA with the paper's operators (`ga_tune.engine.PAPER`): population 30, 50 iterations of 5 pairs, "
+        "rank pressure 1.5, uniform crossover, mutation 0.1; uniform decoding. The defaults are measured in "
+        "[ga_quality.md](ga_quality.md).",
         "",
         "| problem | GA best (mean +- sd) | random search best (mean +- sd) | GA better on |",
         "| --- | --- | --- | --- |",

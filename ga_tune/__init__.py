@@ -10,12 +10,13 @@ selection, uniform crossover, flip mutation), :mod:`~ga_tune.engine` (the ask/te
 from ga_tune.config import TuneConfig
 from ga_tune.engine import Candidate, GeneticAlgorithm
 from ga_tune.errors import ConfigError
-from ga_tune.space import FloatGene, IntGene, LogFloatGene, SearchSpace
+from ga_tune.space import CategoricalGene, FloatGene, IntGene, LogFloatGene, SearchSpace
 from ga_tune.targets import Target, TargetSpec, available_targets, get_target
 from ga_tune.tuner import resume, start
 
 __all__ = [
     "Candidate",
+    "CategoricalGene",
     "ConfigError",
     "FloatGene",
     "GeneticAlgorithm",

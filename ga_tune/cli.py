@@ -18,10 +18,11 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from ga_tune.config import TuneConfig, read_yaml
+from ga_tune.config import PRESETS, TuneConfig
 from ga_tune.engine import MODES
-from ga_tune.errors import ConfigError
+from ga_tune.errors import ConfigError, read_yaml
 from ga_tune.executors import EXECUTORS
+from ga_tune.space import ENCODINGS, read_space_file
 from ga_tune.targets import TargetSpec, available_targets, get_target
 
 DESCRIPTION = """Genetic-algorithm hyperparameter tuner (GA+DDPG+HER and friends), without Optuna.
@@ -51,7 +52,12 @@ def _execution_arguments(group: Any) -> None:
         choices=EXECUTORS,
         help="where evaluations run: serial (in-process, no isolation), process (one isolated process each; default) or dask",
     )
-    group.add_argument("--workers", type=int, help="concurrent evaluations, or workers of a local Dask cluster (default 1)")
+    group.add_argument(
+        "--workers",
+        type=int,
+        help="evaluations at once, and workers of a local Dask cluster (default 1; with --dask-address: the cluster's "
+        "threads)",
+    )
     group.add_argument("--dask-address", help="Dask scheduler address tcp://HOST:PORT, or 'local' (needs --executor dask)")
     group.add_argument("--timeout", type=float, help="seconds per evaluation before it is killed and recorded as timeout")
     group.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -74,30 +80,55 @@ def build_parser(spec: TargetSpec | None) -> argparse.ArgumentParser:
         "--out", help="run directory to create: config, journal, checkpoint, best.yaml, report (default: runs/ga-TARGET-TIME)"
     )
     run.add_argument("--config", dest="config_file", help="YAML settings in the format of a run's config.yaml")
-    run.add_argument("--space", dest="space_file", help="YAML search space (gene name -> {type, low, high, step|levels})")
+    run.add_argument(
+        "--space",
+        dest="space_file",
+        help="YAML search space: gene name -> {type, low, high, step|levels}, or {type: categorical, choices: [...]}",
+    )
     run.add_argument("--no-report", action="store_true", help="do not print the report and write the plots at the end")
     ga = parser.add_argument_group("genetic algorithm")
-    ga.add_argument("--mode", choices=MODES, help=f"steady-state (the authors' GA) or generational (default {defaults.mode})")
+    ga.add_argument(
+        "--mode",
+        choices=MODES,
+        help="steady-state (a child whenever a worker frees), steady-state-sync (the authors': 2 x pairs children per "
+        f"iteration from one population) or generational (default {defaults.mode}; --preset paper: steady-state-sync)",
+    )
     ga.add_argument("--population", type=int, help=f"population size (default {defaults.population})")
     ga.add_argument("--generations", type=int, help=f"GA steps after the first population (default {defaults.generations})")
     ga.add_argument(
-        "--pairs", type=int, help=f"steady-state parent pairs per step, 2 children each (default {defaults.pairs})"
+        "--pairs",
+        type=int,
+        help="steady-state: the budget is --generations iterations of 2 x pairs children (steady-state-sync also breeds "
+        f"each iteration's children from one population) (default {defaults.pairs})",
     )
     ga.add_argument("--elitism", type=int, help=f"members kept per generational step (default {defaults.elitism})")
     ga.add_argument(
         "--pressure", type=float, help=f"selective pressure of linear rank selection, 1..2 (default {defaults.pressure})"
     )
     ga.add_argument("--swap", type=float, help=f"uniform crossover: per-bit exchange probability (default {defaults.swap})")
-    ga.add_argument("--mutation-rate", type=float, help=f"per-bit flip probability (default {defaults.mutation_rate})")
     ga.add_argument(
-        "--bits", type=int, help="bits per gene for every gene (11: the dissertation's encoding; default: the fewest)"
+        "--mutation-rate", type=float, help="per-bit flip probability (default 2 / chromosome bits: two flips per child)"
     )
+    ga.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        help="named settings under the ones given; paper: the dissertation's GA (11-bit clipped genes, population 30, "
+        "30 iterations of 5 pairs in steady-state-sync, pressure 1.5, mutation 0.1)",
+    )
+    ga.add_argument(
+        "--encoding",
+        choices=ENCODINGS,
+        help="uniform: every level of a gene an even share of its codes (default); clip: codes past the last level "
+        "decode to the top (the dissertation's)",
+    )
+    ga.add_argument("--bits", type=int, help="bits per gene for every gene (default: the fewest the encoding allows)")
     ga.add_argument("--seed", type=int, help=f"seed of the GA and, through it, of every evaluation (default {defaults.seed})")
     ga.add_argument("--seeds-per-eval", type=int, help="seeds per chromosome; the fitness is their mean (default 1)")
     ga.add_argument(
         "--reevaluate",
         action="store_true",
-        help="evaluate repeated chromosomes again (noisy fitness) instead of serving them from the journal",
+        help="evaluate settings seen before again (noisy fitness) instead of serving them from the journal; "
+        "--seeds-per-eval above 1 does too",
     )
     _execution_arguments(parser.add_argument_group("execution"))
     return parser
@@ -120,9 +151,9 @@ def _start(argv: list[str]) -> int:
     pre.add_argument("--target")
     pre.add_argument("--config", dest="config_file")
     known, _ = pre.parse_known_args(argv)
-    file_config = read_yaml(known.config_file) if known.config_file else {}
+    file_config = read_yaml(known.config_file, what="--config") if known.config_file else {}
     if not isinstance(file_config, dict):
-        raise ConfigError(f"--config {known.config_file!r} must hold a mapping of settings")
+        raise ConfigError(f"--config {known.config_file!r} must hold a mapping of settings, e.g. `population: 20`")
     target_name = known.target or file_config.get("target")
     spec = get_target(target_name) if target_name else None
     parser = build_parser(spec)
@@ -144,7 +175,7 @@ def _start(argv: list[str]) -> int:
         elif dest in TuneConfig.field_names():
             settings[dest] = getattr(args, dest)
     if args.space_file:
-        settings["space"] = read_yaml(args.space_file)
+        settings["space"] = read_space_file(args.space_file, what="--space")
     config = TuneConfig.from_dict(settings, source=known.config_file or "the flags")
     summary = tuner.start(args.out, config, progress=not args.no_progress)
     status = _print_summary(summary)
@@ -162,9 +193,10 @@ def _print_summary(summary: Any) -> int:
             file=sys.stderr,
         )
         return 1
+    startup = f"; executor start-up {summary.startup_seconds:.1f} s" if summary.startup_seconds >= 0.05 else ""
     print(
-        f"ga-tune: {summary.evaluations} candidates, {summary.failed} failed; best fitness {summary.best_fitness} "
-        f"with {summary.best_params}; results in {summary.run_dir}"
+        f"ga-tune: {summary.evaluations} candidates, {summary.failed} failed{startup}; best fitness "
+        f"{summary.best_fitness} with {summary.best_params}; results in {summary.run_dir}"
     )
     return 0
 
@@ -175,11 +207,17 @@ def _resume(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="ga-tune resume", description="Continue a run from its checkpoint and journal.")
     parser.add_argument("run_dir", help="the run directory (its --out)")
     _execution_arguments(parser)
+    parser.add_argument(
+        "--repair",
+        action="store_true",
+        help="drop bad journal lines (kept in journal.dropped.jsonl) and rebuild a damaged checkpoint from the journal",
+    )
     parser.add_argument("--no-report", action="store_true", help="do not print the report at the end")
     args = parser.parse_args(argv)
     summary = tuner.resume(
         args.run_dir,
         progress=not args.no_progress,
+        repair=args.repair,
         executor=args.executor,
         workers=args.workers,
         dask_address=args.dask_address,
@@ -230,7 +268,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _report(argv[1:])
         return _start(argv)
     except ConfigError as error:
-        print(f"ga-tune: error: {error}", file=sys.stderr)
+        print(f"ga-tune: error: {' '.join(str(error).split())}", file=sys.stderr)  # one line, whatever the message
         return 2
     except KeyboardInterrupt:
         print("ga-tune: interrupted; continue with `ga-tune resume DIR`", file=sys.stderr)

@@ -8,7 +8,9 @@ tuner down. Children fork from a ``forkserver`` that has imported the target's h
 torch and the BLAS libraries to one thread: N workers on N cores then run N times faster instead of fighting over
 threads.
 
-Every executor has the same method, ``run(tasks)``, which yields an :class:`EvalResult` per task as each finishes.
+Every executor (:class:`Executor`) takes tasks one at a time (``submit``) and hands back each result as it finishes
+(``next_result``), so the tuner can start the next evaluation whenever a worker frees; ``run(tasks)`` yields an
+:class:`EvalResult` per task of a batch, in finishing order.
 """
 
 from __future__ import annotations
@@ -21,8 +23,9 @@ import sys
 import threading
 import time
 import traceback
+from collections import deque
 from collections.abc import Iterable, Iterator, Sequence
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -149,10 +152,24 @@ def isolation_context(preload: Sequence[str] = ()) -> multiprocessing.context.Ba
     return context
 
 
+def _reap(process: multiprocessing.process.BaseProcess, live: set | None) -> None:
+    """Wait a little for ``process`` to exit, then kill it; forget it."""
+    process.join(5)
+    if process.is_alive():
+        process.kill()
+        process.join()
+    if live is not None:
+        live.discard(process)
+
+
 def run_isolated(
     task: EvalTask, timeout: float | None, context: multiprocessing.context.BaseContext, live: set | None = None
 ) -> EvalResult:
     """Evaluate ``task`` in a child process of ``context``; kill it after ``timeout`` seconds.
+
+    A result is returned as soon as it is received: a child that has sent it may take seconds more to exit (its
+    atexit hooks, a target's non-daemon threads, a loaded machine), and a result held back meanwhile would be lost
+    if the tuner were killed then, so the child is reaped in the background.
 
     :param live: a set to which the running child is added while it runs (so that an executor can kill it)
     """
@@ -173,14 +190,15 @@ def run_isolated(
         else:
             process.kill()
             result = EvalResult(task.eval_id, "timeout", error=f"no result after the timeout of {timeout} s; killed")
+    except BaseException:
+        _reap(process, live)
+        raise
     finally:
-        process.join(5)
-        if process.is_alive():
-            process.kill()
-            process.join()
         receiver.close()
-        if live is not None:
-            live.discard(process)
+    if result is not None and result.status != "timeout":
+        threading.Thread(target=_reap, args=(process, live), daemon=True, name=f"ga-reap-{task.eval_id}").start()
+    else:
+        _reap(process, live)
     if result is None:
         result = EvalResult(task.eval_id, "killed", error=f"the worker process died with exit code {process.exitcode}")
     if result.status != "ok" or not result.worker:
@@ -189,19 +207,61 @@ def run_isolated(
     return result
 
 
-class SerialExecutor:
-    """Evaluate in the tuner's own process, one after the other: no isolation and no timeout (for debugging)."""
+class Executor:
+    """What every executor does: :meth:`submit` tasks, take each :meth:`next_result` as it finishes, :meth:`close`.
 
-    def run(self, tasks: Iterable[EvalTask]) -> Iterator[EvalResult]:
-        for task in tasks:
-            yield evaluate(task)
+    ``run(tasks)`` does all three for a batch: it yields a result per task, in finishing order.
+    """
+
+    startup_seconds = 0.0  # time spent making the executor ready (a Dask cluster's start), apart from evaluations
+
+    @property
+    def slots(self) -> int:
+        """How many evaluations it can run at once (what ``workers`` defaults to)."""
+        return 1
+
+    def submit(self, task: EvalTask) -> None:
+        raise NotImplementedError
+
+    def next_result(self) -> EvalResult:
+        """Wait for the next task to finish (any submitted one) and return its result."""
+        raise NotImplementedError
+
+    def cancel(self) -> None:
+        """Stop every submitted task that has not finished (after an interrupt)."""
 
     def close(self) -> None:
-        pass
+        self.cancel()
+
+    def run(self, tasks: Iterable[EvalTask]) -> Iterator[EvalResult]:
+        tasks = list(tasks)
+        for task in tasks:
+            self.submit(task)
+        try:
+            for _ in tasks:
+                yield self.next_result()
+        finally:
+            self.cancel()
 
 
-class ProcessExecutor:
-    """Evaluate up to ``workers`` tasks at a time, each in its own isolated process.
+class SerialExecutor(Executor):
+    """Evaluate in the tuner's own process, one after the other: no isolation and no timeout (for debugging)."""
+
+    def __init__(self) -> None:
+        self.queue: deque[EvalTask] = deque()
+
+    def submit(self, task: EvalTask) -> None:
+        self.queue.append(task)
+
+    def next_result(self) -> EvalResult:
+        return evaluate(self.queue.popleft())
+
+    def cancel(self) -> None:
+        self.queue.clear()
+
+
+class ProcessExecutor(Executor):
+    """Evaluate up to ``workers`` tasks at a time, each in its own isolated process; more wait in a queue.
 
     :param workers: concurrent evaluations
     :param timeout: seconds per evaluation before its process is killed (``None``: no limit)
@@ -214,22 +274,39 @@ class ProcessExecutor:
         self.workers, self.timeout = workers, timeout
         self.context = isolation_context(preload)
         self.live: set = set()
+        self.pool: ThreadPoolExecutor | None = None
+        self.futures: set[Future] = set()
 
-    def run(self, tasks: Iterable[EvalTask]) -> Iterator[EvalResult]:
-        with ThreadPoolExecutor(self.workers, thread_name_prefix="ga-wait") as pool:
-            futures = [pool.submit(run_isolated, task, self.timeout, self.context, self.live) for task in tasks]
-            try:
-                for future in as_completed(futures):
-                    yield future.result()
-            finally:
-                for future in futures:
-                    future.cancel()
-                self.close()
+    @property
+    def slots(self) -> int:
+        return self.workers
 
-    def close(self) -> None:
-        """Kill the evaluations still running (after an interrupt)."""
+    def submit(self, task: EvalTask) -> None:
+        if self.pool is None:
+            self.pool = ThreadPoolExecutor(self.workers, thread_name_prefix="ga-wait")
+        self.futures.add(self.pool.submit(run_isolated, task, self.timeout, self.context, self.live))
+
+    def next_result(self) -> EvalResult:
+        if not self.futures:
+            raise RuntimeError("no task is running")
+        done, _ = wait(self.futures, return_when=FIRST_COMPLETED)
+        future = next(iter(done))
+        self.futures.discard(future)
+        return future.result()
+
+    def cancel(self) -> None:
+        """Drop the queued tasks and kill the evaluations still running."""
+        for future in self.futures:
+            future.cancel()
+        self.futures.clear()
         for process in list(self.live):
             process.kill()
+
+    def close(self) -> None:
+        self.cancel()
+        if self.pool is not None:
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            self.pool = None
 
 
 def _dask_evaluate(task: EvalTask, timeout: float | None, preload: Sequence[str]) -> EvalResult:
@@ -240,12 +317,14 @@ def _can_fork() -> bool:
     return not multiprocessing.current_process().daemon
 
 
-class DaskExecutor:
-    """Evaluate on a Dask ``distributed`` cluster, each task isolated in a child of its Dask worker.
+class DaskExecutor(Executor):
+    """Evaluate on a Dask ``distributed`` cluster, each task isolated in a child of its Dask worker. One cluster
+    (or one connection) serves the whole run; its start-up time is :attr:`startup_seconds`.
 
     :param address: scheduler address (``tcp://host:8786``), or ``"local"`` to start a ``LocalCluster`` of
-        ``workers`` single-threaded worker processes on 127.0.0.1
-    :param workers: size of the local cluster (ignored with a scheduler address)
+        ``workers`` single-threaded worker processes on 127.0.0.1; ignored with ``client``
+    :param client: an existing ``distributed.Client`` to use (not closed by :meth:`close`)
+    :param workers: size of the local cluster (ignored with a scheduler address or a client)
     :param timeout: seconds per evaluation before its process is killed
     :param preload: modules each worker's forkserver imports once
     :param connect_timeout: seconds to wait for the scheduler
@@ -257,7 +336,8 @@ class DaskExecutor:
     def __init__(
         self,
         *,
-        address: str,
+        address: str | None = None,
+        client: Any = None,
         workers: int = 1,
         timeout: float | None = None,
         preload: Sequence[str] = (),
@@ -265,22 +345,27 @@ class DaskExecutor:
     ) -> None:
         try:
             import dask
-            from distributed import Client, LocalCluster
+            from distributed import Client, LocalCluster, as_completed
         except ImportError as error:
             raise ConfigError(f"--executor dask needs the 'dist' extra: pip install 'sb3-aacher[dist]' ({error})") from None
+        begin = time.perf_counter()
         self.timeout, self.preload = timeout, tuple(preload)
         self.cluster = None
-        if address == "local":
-            with dask.config.set({"distributed.worker.daemon": False}):
-                self.cluster = LocalCluster(
-                    n_workers=workers, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, processes=True
-                )
-            address = self.cluster.scheduler_address
-        try:
-            self.client = Client(address, timeout=connect_timeout)
-        except OSError as error:
-            self.close()
-            raise ConfigError(f"cannot reach the Dask scheduler at {address!r}: {error}") from None
+        self.own_client = client is None
+        self.client = client
+        self.futures: set = set()
+        if client is None:
+            if address in (None, "local"):
+                with dask.config.set({"distributed.worker.daemon": False}):
+                    self.cluster = LocalCluster(
+                        n_workers=workers, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, processes=True
+                    )
+                address = self.cluster.scheduler_address
+            try:
+                self.client = Client(address, timeout=connect_timeout)
+            except OSError as error:
+                self.close()
+                raise ConfigError(f"cannot reach the Dask scheduler at {address!r}: {error}") from None
         daemonic = [worker for worker, ok in self.client.run(_can_fork).items() if not ok]
         if daemonic:
             self.close()
@@ -288,27 +373,44 @@ class DaskExecutor:
                 f"Dask workers {daemonic} are daemonic and cannot isolate evaluations in child processes; restart "
                 "them with DASK_DISTRIBUTED__WORKER__DAEMON=False"
             )
+        self.completed = as_completed()
+        self.startup_seconds = time.perf_counter() - begin
 
-    def run(self, tasks: Iterable[EvalTask]) -> Iterator[EvalResult]:
-        from distributed import as_completed as dask_as_completed
+    @property
+    def slots(self) -> int:
+        """The cluster's threads, all workers together, now."""
+        return sum(self.client.nthreads().values())
 
-        futures = [self.client.submit(_dask_evaluate, task, self.timeout, self.preload, pure=False) for task in tasks]
-        try:
-            for future in dask_as_completed(futures):
-                yield future.result()
-        finally:
-            self.client.cancel(futures)
+    def submit(self, task: EvalTask) -> None:
+        future = self.client.submit(_dask_evaluate, task, self.timeout, self.preload, pure=False)
+        self.futures.add(future)
+        self.completed.add(future)
+
+    def next_result(self) -> EvalResult:
+        if not self.futures:
+            raise RuntimeError("no task is running")
+        future = next(self.completed)
+        self.futures.discard(future)
+        return future.result()
+
+    def cancel(self) -> None:
+        if self.futures:
+            self.client.cancel(list(self.futures))
+            self.futures.clear()
+            self.completed.clear()
 
     def close(self) -> None:
-        if getattr(self, "client", None) is not None:
-            self.client.close()
+        if self.client is not None:
+            self.cancel()
+            if self.own_client:
+                self.client.close()
         if self.cluster is not None:
             self.cluster.close()
 
 
 def make_executor(
     kind: str, *, workers: int = 1, timeout: float | None = None, address: str | None = None, preload: Sequence[str] = ()
-) -> SerialExecutor | ProcessExecutor | DaskExecutor:
+) -> Executor:
     """Build the executor called ``kind`` (one of :data:`EXECUTORS`)."""
     if kind == "serial":
         return SerialExecutor()

@@ -1,9 +1,15 @@
 """``ga-tune report DIR``: a table of the best evaluations and the GA progress plots of the dissertation.
 
+The summary says where the best came from (a random chromosome of the first population, or a child of which
+generation) and compares the best of the random first population with the best child: a best from the first
+population means that the run so far was random search, not evolution.
+
 The plots (Figs 3.10-3.12: quantities "vs times GA fitness function evaluated") are drawn against the evaluations
 in the order they finished; chromosomes served from the journal (``cached``) are not evaluations and are left out.
 
-* fitness: each evaluation, the best so far and the running median over the last ``population`` evaluations;
+* fitness: each evaluation, the best (a star), the best so far and the running median over the last ``population``
+  evaluations; failed, timed-out and killed evaluations, which have no fitness, each with its own marker on a band
+  below all the real points;
 * epochs to target (RL targets): each evaluation (unreached ones drawn at ``max_epochs``, hollow) and the best so far;
 * median success rate and median test reward over each evaluation's epochs (RL targets), with their running median.
 """
@@ -18,6 +24,9 @@ import numpy as np
 
 from ga_tune.journal import Journal, atomic_write_text
 from ga_tune.tuner import RunDirectory, best_record
+
+#: marker and colour of each status that has no fitness, in the fitness panel
+FAILURE_MARKERS = {"failed": ("x", "red"), "timeout": ("v", "darkorange"), "killed": ("s", "purple")}
 
 
 def _running_median(values: list[float], window: int) -> list[float]:
@@ -60,6 +69,29 @@ def progress_table(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
+def describe_origin(record: dict[str, Any]) -> str:
+    """Where a record's chromosome came from, in words."""
+    if record["origin"] == "random" and record.get("generation", 0) == 0:
+        return "a random chromosome of the first population"
+    if record["origin"] == "child":
+        return f"a child bred in generation {record['generation']}"
+    return f"a random chromosome drawn in generation {record['generation']} ({record['origin']})"
+
+
+def provenance(records: list[dict[str, Any]]) -> str:
+    """Where the best came from, and the best of the random first population against the best of the children: a
+    best from the first population means the run so far was random search, not evolution."""
+    best = best_record(records)
+    if best is None:
+        return "No evaluation succeeded."
+    first = best_record([r for r in records if r["origin"] == "random" and r.get("generation", 0) == 0])
+    children = best_record([r for r in records if r["origin"] == "child"])
+    return (
+        f"The best (evaluation {best['eval_id']}) is {describe_origin(best)}; best of the random first population "
+        f"{_format(first['fitness']) if first else '-'}, best child {_format(children['fitness']) if children else '-'}."
+    )
+
+
 def plot_progress(rows: list[dict[str, Any]], path: Path, *, window: int, max_epochs: int | None, title: str) -> None:
     import matplotlib
 
@@ -77,9 +109,20 @@ def plot_progress(rows: list[dict[str, Any]], path: Path, *, window: int, max_ep
 
     ok = [i for i, f in enumerate(fitness) if f is not None]
     axes[0].scatter(x[ok], [fitness[i] for i in ok], s=12, alpha=0.5, label="evaluation")
-    failed = [i for i, f in enumerate(fitness) if f is None]
-    if failed and ok:
-        axes[0].scatter(x[failed], [min(fitness[i] for i in ok)] * len(failed), marker="x", color="red", label="failed")
+    if ok:
+        best_at = max(ok, key=lambda i: (fitness[i], -i))
+        axes[0].scatter([x[best_at]], [fitness[best_at]], marker="*", s=120, color="gold", edgecolors="black", label="best")
+    # Evaluations without a fitness go on a band below every real point, one marker per way of failing.
+    values = [fitness[i] for i in ok] or [0.0]
+    span = (max(values) - min(values)) or 1.0
+    band = min(values) - 0.12 * span
+    failures = [(r["status"], i) for i, r in enumerate(rows) if r["status"] != "ok"]
+    if failures:
+        axes[0].axhline(min(values) - 0.06 * span, color="gray", linewidth=0.6, linestyle=":")
+    for status in sorted({status for status, _ in failures}):
+        at = [i for s, i in failures if s == status]
+        marker, colour = FAILURE_MARKERS.get(status, ("D", "gray"))
+        axes[0].scatter(x[at], [band] * len(at), marker=marker, color=colour, s=24, label=f"{status} ({len(at)}, no fitness)")
     axes[0].plot(x, np.where(np.isfinite(best), best, np.nan), color="black", label="best so far")
     axes[0].plot(x, _running_median(fitness, window), color="tab:orange", label=f"median (last {window})")
     axes[0].set(xlabel="fitness evaluations", ylabel="fitness", title="fitness")
@@ -122,6 +165,11 @@ def _format(value: Any) -> str:
     return str(value)
 
 
+def _format_param(value: Any) -> str:
+    """A gene's value; a categorical ``null`` choice is a value, not a missing one ('-')."""
+    return "null" if value is None else _format(value)
+
+
 def report(run_dir: str | Path, *, top: int = 10, console: Any = None) -> Path:
     """Print the summary and the ``top`` evaluations; write ``report/ga_progress.png`` and ``report/summary.md``."""
     from rich.console import Console
@@ -129,7 +177,7 @@ def report(run_dir: str | Path, *, top: int = 10, console: Any = None) -> Path:
 
     run = RunDirectory(run_dir)
     config = run.read_config()
-    records = Journal(run.journal).records() if run.journal.exists() else []
+    records = Journal(run.journal).records()  # reads only: a live run's half-written last line is skipped
     rows = progress_table(records)
     run.report.mkdir(exist_ok=True)
     max_epochs = config.target_options.get("max_epochs")
@@ -153,7 +201,7 @@ def report(run_dir: str | Path, *, top: int = 10, console: Any = None) -> Path:
             _format(r["fitness"]),
             _format(_epochs(r)),
             f"{r['wall_time']:.1f}",
-            *[_format(r["params"][n]) for n in names],
+            *[_format_param(r["params"][n]) for n in names],
         ]
         for i, r in enumerate(ranked)
     ]
@@ -162,7 +210,7 @@ def report(run_dir: str | Path, *, top: int = 10, console: Any = None) -> Path:
     summary = (
         f"{len(rows)} evaluations ({sum(r['cached_from'] is not None for r in records)} more served from the journal); "
         f"status {statuses}; total evaluation time {sum(r['wall_time'] for r in rows):.0f} s; "
-        f"best fitness {_format(best['fitness']) if best else '-'}"
+        f"best fitness {_format(best['fitness']) if best else '-'}. {provenance(records)}"
     )
     console = console or Console()
     table = Table(*columns, title=f"ga-tune {config.target}: top {len(ranked)} of {run.path}")

@@ -199,6 +199,8 @@ def test_help_explains_every_flag(capsys):
         "--pressure",
         "--mutation-rate",
         "--bits",
+        "--encoding",
+        "--preset",
         "--workers",
         "--executor",
         "--dask-address",

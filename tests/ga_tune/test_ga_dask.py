@@ -3,6 +3,7 @@
 import json
 
 import pytest
+import yaml
 
 distributed = pytest.importorskip("distributed")
 
@@ -41,6 +42,8 @@ def test_dask_runs_a_small_ga(tmp_path, cluster):
     for record in records:
         assert record["fitness"] == sum(record["params"].values())
     assert summary.best_fitness == max(r["fitness"] for r in records)
+    # no --workers with a scheduler address: as many evaluations at once as the cluster has threads
+    assert yaml.safe_load((tmp_path / "run" / "config.yaml").read_text())["workers"] == 2
 
 
 def test_dask_isolates_failures_and_timeouts(cluster):
@@ -82,3 +85,38 @@ def test_local_process_cluster_from_the_cli_flag(tmp_path):
     )
     summary = start(tmp_path / "run", config, progress=False)
     assert summary.evaluations == 6 and summary.failed == 0
+
+
+def test_an_existing_client_serves_the_run_and_stays_open(tmp_path, cluster):
+    with distributed.Client(cluster) as client:
+        executor = DaskExecutor(client=client, timeout=60.0)
+        config = TuneConfig(
+            target="python",
+            target_options={"function": "ga_tune.benchmark_functions:onemax"},
+            space=bit_space(8).to_dict(),
+            population=4,
+            generations=2,
+            pairs=1,
+            workers=2,
+            executor="dask",
+        )
+        summary = start(tmp_path / "run", config, progress=False, executor=executor)
+        assert summary.evaluations == 4 + 2 * 2 and summary.failed == 0
+        assert client.submit(sum, [1, 2]).result() == 3  # the run left the caller's client open
+
+
+def test_daemonic_workers_are_refused_before_the_run_folder_is_made(tmp_path, cluster, monkeypatch):
+    import ga_tune.executors
+    from ga_tune.errors import ConfigError
+
+    monkeypatch.setattr(ga_tune.executors, "_can_fork", lambda: False)  # what a daemonic worker answers
+    config = TuneConfig(
+        target="python",
+        target_options={"function": "ga_tune.benchmark_functions:onemax"},
+        space=bit_space(4).to_dict(),
+        executor="dask",
+        dask_address=cluster.scheduler_address,
+    )
+    with pytest.raises(ConfigError, match="are daemonic and cannot isolate evaluations"):
+        start(tmp_path / "run", config, progress=False)
+    assert not (tmp_path / "run").exists()

@@ -64,8 +64,10 @@ def test_tiny_ddpg_her_run_through_the_cli(tmp_path):
     hyper = best["FetchReach-v4"]
     top = max((r for r in records), key=lambda r: (r["fitness"], -r["eval_id"]))
     assert hyper["tau"] == pytest.approx(1 - top["params"]["polyak"]) and hyper["gamma"] == top["params"]["gamma"]
-    assert hyper["critic_learning_rate"] == top["params"]["critic_lr"] and hyper["replay_buffer_class"] == "HerReplayBuffer"
-    assert hyper["policy_kwargs"] == "dict(net_arch=[256, 256, 256])" and hyper["train_freq"] == [100, "step"]
+    assert hyper["critic_learning_rate"] == top["params"]["critic_lr"]
+    assert hyper["replay_buffer_class"] == "FastHerReplayBuffer"
+    assert hyper["policy_kwargs"] == "dict(net_arch=[256, 256, 256], weight_init='xavier_uniform')"
+    assert hyper["train_freq"] == [100, "step"] and hyper["target_update_interval"] == 5  # once per cycle of 5 steps
     assert (out / "report" / "ga_progress.png").stat().st_size > 10_000
     assert "ga-tune report" in (out / "report" / "summary.md").read_text()
     assert main(["report", str(out)]) == 0
@@ -133,6 +135,9 @@ def test_aacher_target_genes_override_its_flags(monkeypatch):
     assert (kwargs["n_actors"], kwargs["n_critics"], kwargs["batch_size"], kwargs["clip_return"]) == (3, 1, 32, True)
     assert kwargs["policy_kwargs"]["layer_norm"] is True and kwargs["gamma"] == 0.9
     assert train_calls == [(3, 32)]  # one cycle of the gene's 3 gradient steps on batches of 32
+    # the authors' schedule (the default): one target update per cycle of the gene's gradient steps
+    assert (kwargs["target_update_interval"], kwargs["simultaneous_gradients"]) == (3, True)
+    assert kwargs["policy_kwargs"]["weight_init"] == "xavier_uniform"
     zoo = target.best_config(params)["FetchReach-v4"]
     assert (zoo["batch_size"], zoo["gradient_steps"], zoo["n_actors"], zoo["n_critics"], zoo["clip_return"]) == (
         32,
@@ -141,10 +146,13 @@ def test_aacher_target_genes_override_its_flags(monkeypatch):
         1,
         True,
     )
-    assert zoo["policy_kwargs"] == "dict(net_arch=[256, 256, 256], layer_norm=True)"
+    assert zoo["policy_kwargs"] == "dict(net_arch=[256, 256, 256], layer_norm=True, weight_init='xavier_uniform')"
+    assert (zoo["target_update_interval"], zoo["simultaneous_gradients"]) == (3, True)
+    assert zoo["normalize"] == "dict(norm_obs=True, norm_reward=False, clip_obs=5.0, raw_clip_obs=200.0, std_eps=0.01)"
     flags = target.best_config({"n_actors": 2})["FetchReach-v4"]  # without the genes, the flags
     assert (flags["batch_size"], flags["gradient_steps"], flags["n_critics"], flags["clip_return"]) == (64, 5, 2, False)
-    assert flags["policy_kwargs"] == "dict(net_arch=[256, 256, 256], layer_norm=False)"
+    assert flags["policy_kwargs"] == "dict(net_arch=[256, 256, 256], layer_norm=False, weight_init='xavier_uniform')"
+    assert flags["target_update_interval"] == 5
 
 
 def test_sb3_target_runs_any_algorithm_by_name(tmp_path):
