@@ -88,11 +88,7 @@ class SimultaneousLoopAACHER(LoopAACHER):
             p.grad = g
         self.critic_opt.step()
         self.actor_opt.step()
-        with th.no_grad():
-            for nets, targets in ((self.actors, self.actor_targets), (self.critics, self.critic_targets)):
-                for net, target in zip(nets, targets):
-                    for p, tp in zip(net.parameters(), target.parameters()):
-                        tp.mul_(1 - self.tau).add_(self.tau * p)
+        self.update_targets()
         return critic_loss.item(), actor_loss.item()
 
 

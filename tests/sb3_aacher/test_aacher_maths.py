@@ -177,12 +177,15 @@ class LoopAACHER:
         self.actor_opt.zero_grad()
         actor_loss.backward()
         self.actor_opt.step()
-        with th.no_grad():
-            for nets, targets in ((self.actors, self.actor_targets), (self.critics, self.critic_targets)):
-                for net, target in zip(nets, targets):
-                    for p, tp in zip(net.parameters(), target.parameters()):
-                        tp.mul_(1 - self.tau).add_(self.tau * p)
+        self.update_targets()
         return critic_loss.item(), actor_loss.item()
+
+    @th.no_grad()
+    def update_targets(self) -> None:
+        for nets, targets in ((self.actors, self.actor_targets), (self.critics, self.critic_targets)):
+            for net, target in zip(nets, targets):
+                for p, tp in zip(net.parameters(), target.parameters()):
+                    tp.mul_(1 - self.tau).add_(self.tau * p)
 
 
 @pytest.mark.parametrize("n_actors,n_critics", [(3, 2), (2, 5)])
