@@ -145,13 +145,13 @@ def test_xavier_uniform_weights_and_zero_biases():
     for ensemble in (model.actor.mu, model.critic.q_net, model.actor_target.mu, model.critic_target.q_net):
         for layer in ensemble.linear_layers:
             bound = np.sqrt(6.0 / (layer.in_features + layer.out_features))
-            assert float(layer.weight.abs().max()) <= bound
+            assert float(layer.weight.detach().abs().max()) <= bound
             # uniform in +-bound: std bound / sqrt(3), within 5 % on these sizes
-            assert float(layer.weight.std()) == pytest.approx(bound / np.sqrt(3), rel=0.05)
+            assert float(layer.weight.detach().std()) == pytest.approx(bound / np.sqrt(3), rel=0.05)
             assert th.count_nonzero(layer.bias) == 0
     hidden = default.critic.q_net.linear_layers[1]
     assert th.count_nonzero(hidden.bias) > 0  # nn.Linear's init: uniform biases
-    assert float(hidden.weight.std()) == pytest.approx(1 / np.sqrt(256) / np.sqrt(3), rel=0.05)
+    assert float(hidden.weight.detach().std()) == pytest.approx(1 / np.sqrt(256) / np.sqrt(3), rel=0.05)
 
 
 def test_weight_init_survives_save_and_load(tmp_path):
