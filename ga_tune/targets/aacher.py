@@ -18,7 +18,7 @@ from typing import Any
 from ga_tune.errors import ConfigError
 from ga_tune.space import IntGene, SearchSpace
 from ga_tune.targets.base import Params, TargetSpec, require_known_genes
-from ga_tune.targets.ddpg_her import DEFAULTS, GENES, _dict_literal, paper_space, sb3_keywords
+from ga_tune.targets.ddpg_her import DEFAULTS, GENES, paper_space, sb3_keywords
 from ga_tune.targets.rl import (
     RL_PRELOAD,
     RLSettings,
@@ -33,6 +33,7 @@ from ga_tune.targets.rl import (
     schedule_keywords,
     start_worker_torch,
     zoo_common,
+    zoo_dict,
 )
 
 
@@ -142,7 +143,7 @@ class AACHERFitness:
             action_l2=self.action_l2,
             clip_return=choices["clip_return"],
         )
-        config["policy_kwargs"] = _dict_literal(policy_keywords(settings, layer_norm=choices["layer_norm"]))
+        config["policy_kwargs"] = zoo_dict(policy_keywords(settings, layer_norm=choices["layer_norm"]))
         return {settings.env: config}
 
 

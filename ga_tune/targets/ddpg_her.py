@@ -29,6 +29,7 @@ from ga_tune.targets.rl import (
     schedule_keywords,
     start_worker_torch,
     zoo_common,
+    zoo_dict,
 )
 
 GENES = ("polyak", "gamma", "critic_lr", "actor_lr", "random_eps", "noise_eps")
@@ -87,13 +88,8 @@ class DDPGHERFitness:
         """rl-zoo3 hyperparameters (algorithm class: :class:`sb3_aacher.presets.BaselinesDDPG`)."""
         config = zoo_common(self.settings, her=True, fast_her=True)
         config.update(sb3_keywords(merged(params, DEFAULTS)))
-        config["policy_kwargs"] = _dict_literal(policy_keywords(self.settings))
+        config["policy_kwargs"] = zoo_dict(policy_keywords(self.settings))
         return {self.settings.env: config}
-
-
-def _dict_literal(keywords: dict[str, Any]) -> str:
-    """``{"a": 1, "b": "x"}`` -> ``"dict(a=1, b='x')"``, rl-zoo3's form of a dict in its YAML."""
-    return "dict(" + ", ".join(f"{key}={value!r}" for key, value in keywords.items()) + ")"
 
 
 def _add_arguments(parser: Any) -> None:

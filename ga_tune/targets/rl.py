@@ -283,6 +283,11 @@ def zoo_common(settings: RLSettings, her: bool, *, fast_her: bool = False) -> di
     return config
 
 
+def zoo_dict(keywords: dict[str, Any]) -> str:
+    """``{"a": 1, "b": "x"}`` -> ``"dict(a=1, b='x')"``, rl-zoo3's form of a dict in its YAML."""
+    return "dict(" + ", ".join(f"{key}={value!r}" for key, value in keywords.items()) + ")"
+
+
 def merged(params: Params, defaults: dict[str, Any]) -> dict[str, Any]:
     """``defaults`` overridden by the decoded genes (a user space may tune only some of them)."""
     return {**defaults, **params}

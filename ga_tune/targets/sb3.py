@@ -26,6 +26,7 @@ from ga_tune.targets.rl import (
     run_epochs,
     start_worker_torch,
     zoo_common,
+    zoo_dict,
 )
 
 
@@ -106,7 +107,7 @@ class SB3Fitness:
         config.update(params)
         config.setdefault("policy_kwargs", f"dict(net_arch={list(self.settings.net_arch)})")
         if isinstance(config["policy_kwargs"], dict):
-            config["policy_kwargs"] = f"dict({', '.join(f'{k}={v!r}' for k, v in config['policy_kwargs'].items())})"
+            config["policy_kwargs"] = zoo_dict(config["policy_kwargs"])
         return {self.settings.env: config}
 
 
