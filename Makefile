@@ -7,7 +7,7 @@ EXTRAS ?= dev,limo,dist,zoo,bench
 export MUJOCO_GL ?= osmesa
 export PYOPENGL_PLATFORM ?= osmesa
 
-.PHONY: setup demo test test-all lint format clean
+.PHONY: setup demo test test-all lint types format clean
 
 setup: $(STAMP)
 
@@ -26,7 +26,8 @@ $(STAMP): pyproject.toml constraints.txt
 demo: $(STAMP)
 	$(BIN)/aacher-demo --out runs/demo
 
-test: $(STAMP)
+# Lint and types first (seconds), then the tests: CI runs exactly this.
+test: lint types
 	$(BIN)/python -m pytest -q
 
 # The slow learning checks that stay out of the default run.
@@ -36,6 +37,10 @@ test-all: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+
+# mypy over the four packages; pyproject's exclude list names the files not yet clean, and only shrinks.
+types: $(STAMP)
+	$(BIN)/mypy
 
 format: $(STAMP)
 	$(BIN)/ruff format .
