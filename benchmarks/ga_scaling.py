@@ -78,7 +78,7 @@ def overhead(n: int, tmp: Path, repeats: int) -> dict[str, float]:
 
 def real_evaluation() -> float:
     from ga_tune.targets import get_target
-    from ga_tune.targets.ddpg_her import DEFAULTS
+    from sb3_aacher.ga_targets.ddpg_her import DEFAULTS
 
     spec = get_target("ddpg_her")
     target = spec.make(**{**spec.option_defaults(), "env": "FetchReach-v4"})

@@ -115,7 +115,7 @@ class TuneConfig:
         # Fill in what was not given, from the preset first: TuneConfig(preset="paper") is the paper's GA from Python too.
         for name, default in DEFAULTS.items():
             if getattr(self, name) is UNSET:
-                setattr(self, name, PRESETS.get(self.preset, {}).get(name, default))
+                setattr(self, name, PRESETS.get(self.preset or "", {}).get(name, default))
         checks = [
             (isinstance(self.target, str) and self.target, "target", "a target name"),
             (isinstance(self.target_options, dict), "target_options", "a mapping"),

@@ -5,7 +5,7 @@
         for candidate in ga.ask():                          # what can be bred now
             ga.tell(candidate.eval_id, fitness(space.decode(candidate.genome), candidate.seed))
 
-Two modes (SPEC section 3):
+Two modes (the dissertation's sections 1.2 and 3.5):
 
 * ``steady-state`` (the authors' scheme, asynchronous): after the first population, children come one at a time;
   once scored, each replaces the current worst member if it is strictly fitter. ``ask(n)`` breeds up to ``n``
@@ -44,7 +44,7 @@ from ga_tune.operators import check_pressure, flip_mutation, rank_select, unifor
 from ga_tune.space import Genome, SearchSpace, as_genomes, genome_from_key, genome_key
 
 MODES = ("steady-state", "steady-state-sync", "generational")
-#: the dissertation's GA operators (SPEC section 3); its 11-bit clipped genes are ``space.with_encoding("clip", 11)``
+#: the dissertation's GA operators (its sections 1.2 and 3.5); its 11-bit clipped genes are ``space.with_encoding("clip", 11)``
 PAPER = {
     "mode": "steady-state",
     "population": 30,

@@ -175,7 +175,10 @@ def run_isolated(
     """
     start = time.perf_counter()
     receiver, sender = context.Pipe(duplex=False)
-    process = context.Process(target=_child_main, args=(task, sender, os.getpid()), name=f"ga-eval-{task.eval_id}")
+    # every start-method context has Process; typeshed's BaseContext does not say so
+    process = context.Process(  # type: ignore[attr-defined]
+        target=_child_main, args=(task, sender, os.getpid()), name=f"ga-eval-{task.eval_id}"
+    )
     process.start()
     sender.close()
     if live is not None:

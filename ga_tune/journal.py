@@ -34,8 +34,11 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
 
-#: the keys every journal record has, each with a check of its value and what the value must be
-RECORD_KEYS: dict[str, tuple[Callable[[Any], bool], str]] = {
+#: a record schema: each key a record must have, with a check of its value and what the value must be
+RecordKeys = dict[str, tuple[Callable[[Any], bool], str]]
+
+#: the keys every GA evaluation record has
+RECORD_KEYS: RecordKeys = {
     "eval_id": (lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
     "genome": (lambda v: isinstance(v, str) and v != "" and set(v) <= {"0", "1"}, "a string of 0s and 1s"),
     "params": (lambda v: isinstance(v, dict), "a mapping"),
@@ -67,7 +70,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
         raise
 
 
-def _problem(line: str) -> str | None:
+def _problem(line: str, record_keys: RecordKeys) -> str | None:
     """Why ``line`` is not a journal record, or ``None`` if it is one."""
     try:
         record = json.loads(line)
@@ -75,13 +78,13 @@ def _problem(line: str) -> str | None:
         return f"not valid JSON ({error})"
     if not isinstance(record, dict):
         return f"a JSON {type(record).__name__}, not a record"
-    missing = sorted(set(RECORD_KEYS) - set(record))
+    missing = sorted(set(record_keys) - set(record))
     if missing:
         return f"a record without {missing}"
-    for key, (valid, expected) in RECORD_KEYS.items():
+    for key, (valid, expected) in record_keys.items():
         if not valid(record[key]):
             return f"a record whose {key} is {record[key]!r}, not {expected}"
-    if record["status"] == "ok" and record["fitness"] is None:
+    if "fitness" in record_keys and record["status"] == "ok" and record["fitness"] is None:
         return "a record with status ok and no fitness"
     return None
 
@@ -90,10 +93,15 @@ class Journal:
     """Append-only JSON-lines log of finished evaluations. Reading never changes the file.
 
     :param path: the ``journal.jsonl`` file
+    :param record_keys: the schema each line must match (default: a GA evaluation's, :data:`RECORD_KEYS`); other
+        experiment logs (the reproduction scripts' runs) pass their own
+    :param repair: how a user drops a bad line, for the error that names it (default: ``ga-tune resume --repair``)
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, record_keys: RecordKeys | None = None, repair: str | None = None) -> None:
         self.path = Path(path)
+        self.record_keys = RECORD_KEYS if record_keys is None else record_keys
+        self.repair = repair if repair is not None else f"`ga-tune resume {self.path.parent} --repair`"
 
     def scan(self) -> tuple[list[dict[str, Any]], list[tuple[int, str, str]]]:
         """The records of the complete lines, and the bad ones as ``(line number, text, problem)``; a torn last
@@ -107,7 +115,7 @@ class Journal:
             line = raw.decode("utf-8", errors="replace")
             if not line.strip():
                 continue
-            problem = _problem(line)
+            problem = _problem(line, self.record_keys)
             if problem is None:
                 records.append(json.loads(line))
             else:
@@ -121,8 +129,7 @@ class Journal:
             number, line, problem = bad[0]
             more = f" (and {len(bad) - 1} more bad lines)" if len(bad) > 1 else ""
             raise ConfigError(
-                f"{self.path} line {number} is {problem}{more}: restore the file, or drop the line with "
-                f"`ga-tune resume {self.path.parent} --repair`"
+                f"{self.path} line {number} is {problem}{more}: restore the file, or drop the line with {self.repair}"
             )
         return records
 

@@ -10,8 +10,8 @@ Each gene is a grid of ``n_levels`` values (numbers, or any YAML scalars for a c
   flipping a low bit moves to a neighbouring level or stays.
 * ``clip`` (the dissertation's): code ``c`` is level ``min(c, n_levels - 1)``, so every code past the last level
   decodes to the top of the range. With 11 bits for three decimals in [0, 1] (``--preset paper``, or ``encoding:
-  clip`` and ``bits: 11``) it is exactly SPEC's ``value = int(bits) / 1000`` clipped; 1047 of the 2048 codes then
-  decode to 1.0, so about half of a random population has e.g. ``polyak = 1.0``.
+  clip`` and ``bits: 11``) it is exactly the dissertation's ``value = int(bits) / 1000`` clipped (section 3.5); 1047
+  of the 2048 codes then decode to 1.0, so about half of a random population has e.g. ``polyak = 1.0``.
 
 Encoding writes a level as its first code: ``decode(encode(p)) == p`` for every grid point ``p``.
 
@@ -163,7 +163,7 @@ class Gene:
     def to_dict(self, *, resolved: bool = False) -> dict[str, Any]:
         """The YAML mapping of the gene; ``resolved`` also writes its bits and encoding when they are the defaults,
         so that a run's ``config.yaml`` does not depend on how a later version picks them."""
-        spec = {"type": self.kind}
+        spec: dict[str, Any] = {"type": self.kind}
         for key, value in asdict(self).items():
             if key not in ("name", "bits", "encoding"):
                 spec[key] = list(value) if isinstance(value, tuple) else value

@@ -8,9 +8,9 @@ off-policy model (DDPG, TD3, SAC, TQC, AACHER...) and returns one :class:`EpochR
 
 SB3 counts episodes over all envs together and refuses ``train_freq=(n, "episode")`` with more than one env, so a
 cycle is expressed in steps: ``episodes_per_cycle * T`` steps per env, ``T`` the episode length (fixed by the
-``TimeLimit`` of the goal-conditioned tasks). ``env_steps`` counts over *all* envs (SPEC section 6). On-policy models
-(PPO, A2C) have no cycles: one epoch is ``steps_per_epoch`` env steps (all envs), by default the same number of steps
-as an off-policy epoch, rounded up to whole rollouts by SB3.
+``TimeLimit`` of the goal-conditioned tasks). ``env_steps`` counts over *all* envs (the dissertation's tables count
+one worker's). On-policy models (PPO, A2C) have no cycles: one epoch is ``steps_per_epoch`` env steps (all envs), by
+default the same number of steps as an off-policy epoch, rounded up to whole rollouts by SB3.
 
 Observation normalisation: if the model's env is wrapped in ``VecNormalize``, test observations are normalised
 with its running statistics (without updating them).
@@ -26,6 +26,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -44,7 +45,7 @@ def default_n_cycles(env_id: str) -> int:
 
 @dataclass(frozen=True)
 class EpochSchedule:
-    """The shape of an epoch (defaults: baselines, SPEC section 2).
+    """The shape of an epoch (defaults: baselines' ``her/experiment/config.py``).
 
     :param n_epochs: maximum number of epochs
     :param n_cycles: cycles per epoch
@@ -155,7 +156,7 @@ def evaluate(model: BaseAlgorithm, eval_env: VecEnv, n_episodes: int) -> tuple[f
     returns = np.zeros(n_envs)
     successes, rewards, q_values = [], [], []
     vec_normalize = model.get_vec_normalize_env()
-    obs = eval_env.reset()
+    obs: Any = eval_env.reset()  # a dict or an array: goal envs and plain ones
     while (counts < targets).any():
         model_obs = vec_normalize.normalize_obs(obs) if vec_normalize is not None else obs
         actions, _ = model.predict(model_obs, deterministic=True)
@@ -203,7 +204,8 @@ def train_epochs(
     horizon = episode_length(env)
     steps_per_cycle = schedule.episodes_per_cycle * horizon  # per env
     if isinstance(model, OffPolicyAlgorithm):
-        model.train_freq = TrainFreq(steps_per_cycle, TrainFrequencyUnit.STEP)
+        # SB3 annotates the constructor's argument type, but keeps the TrainFreq it converts it to
+        model.train_freq = TrainFreq(steps_per_cycle, TrainFrequencyUnit.STEP)  # type: ignore[assignment]
         model.gradient_steps = schedule.n_batches
         steps_per_epoch = schedule.n_cycles * steps_per_cycle * env.num_envs
     else:
@@ -217,7 +219,7 @@ def train_epochs(
     start = time.perf_counter() - (history[-1].wall_time if history else 0.0)
     saved = time.perf_counter()
     for epoch in range(len(history) + 1, schedule.n_epochs + 1):
-        model.learn(total_timesteps=steps_per_epoch, reset_num_timesteps=epoch == 1, log_interval=None)
+        model.learn(total_timesteps=steps_per_epoch, reset_num_timesteps=epoch == 1, log_interval=None)  # type: ignore[arg-type]
         success, reward, test_q = evaluate(model, eval_env, schedule.n_test_episodes)
         train_q = model.logger.name_to_value.get("train/q_mean")
         history.append(

@@ -1,6 +1,6 @@
 """OpenAI baselines' DDPG+HER in SB3 terms: its hyperparameters, and the class that has all of its parts.
 
-The baselines defaults (``baselines/her/experiment/config.py``; SPEC sections 1-2) are gamma 0.98, polyak 0.95
+The baselines defaults (``baselines/her/experiment/config.py``; the dissertation's section 3.6.1) are gamma 0.98, polyak 0.95
 (SB3 ``tau = 1 - polyak = 0.05``), Adam lr 1e-3 for actor and critic, ``random_eps`` 0.3, ``noise_eps`` 0.2, batch
 256, a 1e6 replay buffer, HER ``future`` with k = 4, 3 hidden layers of 256, observations normalised (running mean
 and std, clipped to +-5), an L2 penalty on the actions (``action_l2`` 1.0) and the TD target clipped to

@@ -2,19 +2,28 @@
 
 from __future__ import annotations
 
+import argparse
 import json
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
 
 pytest.importorskip("gymnasium_robotics")
-REPRODUCE = Path(__file__).resolve().parents[1] / "benchmarks" / "reproduce"
-sys.path.insert(0, str(REPRODUCE))
 
-import table_3_2  # noqa: E402
-from common import main_guard  # noqa: E402
+from benchmarks.reproduce import table_3_2  # noqa: E402
+from benchmarks.reproduce.common import (  # noqa: E402
+    COMMITTED_OUT,
+    DOCS_RESULTS,
+    UsageError,
+    load_records,
+    main_guard,
+    resolve_outputs,
+    run_all,
+)
+from sb3_aacher.experiment import RunSpec  # noqa: E402
+
+REPRODUCE = Path(__file__).resolve().parents[1] / "benchmarks" / "reproduce"
 
 
 def test_table_3_2_tiny_run_counts_steps_and_resumes(tmp_path: Path) -> None:
@@ -22,9 +31,11 @@ def test_table_3_2_tiny_run_counts_steps_and_resumes(tmp_path: Path) -> None:
     argv = [
         "--envs", "FetchReach-v4", "--settings", "DDPG+HER", "--seeds", "1", "--epochs", str(epochs),
         "--n-cycles", str(n_cycles), "--n-batches", "1", "--n-envs", str(n_envs), "--executor", "serial",
-        "--out", str(tmp_path), "--page", str(tmp_path / "table_3_2.md"),
+        "--out", str(tmp_path),
     ]  # fmt: skip
+    committed_page = (DOCS_RESULTS / "table_3_2.md").read_bytes()
     assert main_guard(table_3_2.main, argv) == 0
+    assert (DOCS_RESULTS / "table_3_2.md").read_bytes() == committed_page  # a trial run never rewrites the docs
 
     lines = (tmp_path / "table_3_2.jsonl").read_text().splitlines()
     assert len(lines) == 1
@@ -44,9 +55,36 @@ def test_table_3_2_tiny_run_counts_steps_and_resumes(tmp_path: Path) -> None:
     assert main_guard(table_3_2.main, [*argv[:4], "--seeds", "a-b"]) == 2
 
 
-def test_a_killed_run_resumes_from_its_checkpoint_which_goes_once_its_line_is_written(tmp_path: Path) -> None:
-    from common import RunSpec, run_all
+def test_only_write_docs_from_the_committed_journal_writes_the_docs_page(tmp_path: Path) -> None:
+    def args(**flags) -> argparse.Namespace:
+        return argparse.Namespace(**{"out": None, "smoke": False, "write_docs": False, "seeds": "0-9", "epochs": 50, **flags})
 
+    out, pages = resolve_outputs(args(), "table_3_2", {})
+    assert (out, pages) == (Path("runs/reproduce"), [Path("runs/reproduce/table_3_2.md")])
+    smoke = args(smoke=True)
+    out, pages = resolve_outputs(smoke, "table_3_2", {"seeds": "0", "epochs": 1})
+    assert (out, pages, smoke.seeds, smoke.epochs) == (Path("runs/reproduce-smoke"), [out / "table_3_2.md"], "0", 1)
+    out, pages = resolve_outputs(args(out=str(COMMITTED_OUT), write_docs=True), "table_3_2", {})
+    assert pages == [DOCS_RESULTS / "table_3_2.md"]  # the committed journal's page is the docs page
+    assert resolve_outputs(args(out=str(COMMITTED_OUT)), "table_3_2", {})[1] == []
+    with pytest.raises(UsageError, match=r"from the committed journal only, and --out is .*append the lines of"):
+        resolve_outputs(args(out=str(tmp_path), write_docs=True), "table_3_2", {})
+    with pytest.raises(UsageError, match="--smoke never writes docs/results/"):
+        resolve_outputs(args(smoke=True, write_docs=True), "table_3_2", {})
+    assert main_guard(table_3_2.main, ["--out", str(tmp_path), "--report-only", "--write-docs"]) == 2
+
+
+def test_a_damaged_journal_line_is_named_and_a_torn_last_line_skipped(tmp_path: Path, capsys) -> None:
+    good = json.loads((REPRODUCE / "runs" / "table_3_2.jsonl").read_text().splitlines()[0])
+    journal = tmp_path / "table_3_2.jsonl"
+    journal.write_text(json.dumps(good) + '\n{"key": "torn')
+    assert [r["key"] for r in load_records(journal)] == [good["key"]]
+    journal.write_text(json.dumps(good) + "\n" + json.dumps({**good, "seed": "one"}) + "\n")
+    assert main_guard(table_3_2.main, ["--envs", "FetchReach-v4", "--out", str(tmp_path), "--report-only"]) == 2
+    assert "table_3_2.jsonl line 2 is a record whose seed is 'one', not an integer" in capsys.readouterr().err
+
+
+def test_a_killed_run_resumes_from_its_checkpoint_which_goes_once_its_line_is_written(tmp_path: Path) -> None:
     spec = RunSpec(
         setting="DDPG+HER",
         algo="baselines_ddpg",
@@ -66,10 +104,7 @@ def test_a_killed_run_resumes_from_its_checkpoint_which_goes_once_its_line_is_wr
 
 
 def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
-    import argparse
-
-    import beyond_fetchpush as beyond
-    from common import RunSpec
+    from benchmarks.reproduce import beyond_fetchpush as beyond
 
     args = argparse.Namespace(epoch_steps=2000, max_steps=100_000, test_episodes=50, final_episodes=100)
     spec = beyond.build_spec("AACHER A10C10 UTD0.15", args)
@@ -103,28 +138,25 @@ def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
     argv = [
         "--settings", "AACHER A2C5 UTD1", "--seeds", "0", "--max-steps", "200", "--epoch-steps", "100",
         "--test-episodes", "2", "--final-episodes", "3", "--executor", "serial", "--out", str(tmp_path),
-        "--page", str(tmp_path / "page.md"),
     ]  # fmt: skip
     assert main_guard(beyond.main, argv) == 0
     record = json.loads((tmp_path / "beyond_fetchpush.jsonl").read_text())
     assert record["status"] == "ok", record["error"]
     assert record["metrics"]["env_steps"][: record["metrics"]["epochs_run"]] == [100, 200][: record["metrics"]["epochs_run"]]
     assert record["metrics"]["final"]["episodes"] == 3
-    page = (tmp_path / "page.md").read_text()
+    page = (tmp_path / "beyond_fetchpush.md").read_text()
     assert "| AACHER A2C5 UTD1 | 1 |" in page and "Do-nothing floor on FetchPush-v4" in page
     best, final = max(record["metrics"]["success"]), record["metrics"]["final"]
     # the best test and the final success side by side, the latter with the floor on its own episodes
     assert f"| {best:.2f} | {final['success']:.2f} (floor {final['floor_success']:.2f}) |" in page
-    assert main_guard(beyond.main, [*argv[:-2], "--page", str(tmp_path / "p.md"), "--epoch-steps", "150"]) == 2
+    assert main_guard(beyond.main, [*argv, "--epoch-steps", "150"]) == 2
     assert main_guard(beyond.main, ["--settings", "SAC", "--out", str(tmp_path)]) == 2
 
 
 def test_the_tuned_fetchpush_config_is_the_beyond_page_candidate_it_cites() -> None:
     """zoo_configs/aacher_tuned.yml's FetchPush-v4 trains what the results page measured, schedule included."""
-    import argparse
-
-    import beyond_fetchpush as beyond
-    from common import ZOO_CONFIGS, zoo_gradient_steps, zoo_hyperparams
+    from benchmarks.reproduce import beyond_fetchpush as beyond
+    from benchmarks.reproduce.common import ZOO_CONFIGS, zoo_gradient_steps, zoo_hyperparams
 
     args = argparse.Namespace(epoch_steps=2000, max_steps=100_000, test_episodes=50, final_episodes=100)
     candidate = "AACHER A1C1 GA B2048 UTD0.4"
@@ -137,9 +169,7 @@ def test_the_tuned_fetchpush_config_is_the_beyond_page_candidate_it_cites() -> N
 
 
 def test_table_4_1_mpi_batch_scales_the_batch_by_the_workers_and_gets_its_own_row(tmp_path: Path) -> None:
-    import argparse
-
-    import table_4_1
+    from benchmarks.reproduce import table_4_1
 
     args = argparse.Namespace(epochs=25, n_cycles=15, test_episodes=100, mpi_batch=False, schedule="per-step")
     plain = table_4_1.build_spec("A10C10", "FetchPush-v4", 6, args)
@@ -166,11 +196,11 @@ def test_table_4_1_mpi_batch_scales_the_batch_by_the_workers_and_gets_its_own_ro
 
 def test_the_final_tests_floor_is_the_do_nothing_policy_on_those_very_episodes() -> None:
     import torch
-    from common import final_test, zero_action_episodes
     from stable_baselines3 import DDPG
     from stable_baselines3.common.env_util import make_vec_env
 
     from sb3_aacher.epochs import evaluate
+    from sb3_aacher.experiment import final_test, zero_action_episodes
 
     # Seed 3's test env of FetchPush-v4 often starts the block at the goal, so the episode sets tell apart.
     env = make_vec_env("FetchPush-v4", n_envs=1, seed=10_003)
@@ -186,7 +216,7 @@ def test_the_final_tests_floor_is_the_do_nothing_policy_on_those_very_episodes()
 
 
 def test_table_4_1_pairs_each_ensemble_with_ddpg_her_seed_by_seed(tmp_path: Path) -> None:
-    import table_4_1
+    from benchmarks.reproduce import table_4_1
 
     def record(setting: str, seed: int, q: float, curve: list[float]) -> dict:
         final = {"episodes": 100, "success": 1.0, "reward": -2.0, "test_q_mean": q}
@@ -212,8 +242,6 @@ def test_table_4_1_pairs_each_ensemble_with_ddpg_her_seed_by_seed(tmp_path: Path
 
 
 def test_table_3_2_ddpg_her_is_baselines_and_mpi_batch_is_its_own_setting() -> None:
-    import argparse
-
     args = argparse.Namespace(
         epochs=40, n_cycles=None, n_batches=None, n_envs=4, raw_goals=False, mpi_batch=False, schedule="authors"
     )
@@ -233,8 +261,7 @@ def test_table_3_2_ddpg_her_is_baselines_and_mpi_batch_is_its_own_setting() -> N
 
 
 def test_replaying_an_old_runs_test_stream_gives_the_floor_its_final_test_measured(tmp_path: Path) -> None:
-    import replay_floors
-    from common import RunSpec, run_all
+    from benchmarks.reproduce import replay_floors
 
     spec = RunSpec(
         setting="DDPG+HER",

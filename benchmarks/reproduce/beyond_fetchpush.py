@@ -1,6 +1,6 @@
 """Beyond the paper: total env steps to a test success rate of 0.85 on FetchPush-v4 (median of seeds).
 
-    python benchmarks/reproduce/beyond_fetchpush.py --settings "AACHER A2C5 UTD1" --seeds 0-2
+    python -m benchmarks.reproduce.beyond_fetchpush --settings "AACHER A2C5 UTD1" --seeds 0-2
 
 Every setting runs with one env and is tested every ``--epoch-steps`` env steps on ``--test-episodes`` deterministic
 episodes; a run stops at its first test with success >= 0.85 (that test's env-step count is its number) or after
@@ -15,7 +15,8 @@ episodes; a run stops at its first test with success >= 0.85 (that test's env-st
 
 rl-zoo3 updates after every env step (``train_freq 1``); here every setting collects 2 episodes (100 steps) and then
 takes ``UTD x 100`` gradient steps, the same number. Results go to ``<out>/beyond_fetchpush.jsonl`` (a rerun skips
-the finished runs, and resumes a killed one from its checkpoint), the page to ``--page``.
+the finished runs, and resumes a killed one from its checkpoint), the page to ``<out>/beyond_fetchpush.md`` (and with
+``--write-docs`` to ``docs/results/``).
 """
 
 from __future__ import annotations
@@ -27,12 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import (  # noqa: E402
-    RunSpec,
+from benchmarks.reproduce.common import (
     UsageError,
     add_common_arguments,
     check_positive,
+    command_line,
     floors,
     latest_groups,
     load_records,
@@ -41,10 +41,15 @@ from common import (  # noqa: E402
     markdown_table,
     parse_seeds,
     plot_curves,
+    resolve_outputs,
     run_all,
     write_page,
     zoo_model_and_normalize,
 )
+from sb3_aacher.experiment import RunSpec
+
+#: ``--smoke``: the flags it overrides
+SMOKE = {"seeds": "0", "max_steps": 2000, "epoch_steps": 2000, "test_episodes": 5, "final_episodes": 5}
 
 ENV_ID = "FetchPush-v4"
 THRESHOLD = 0.85
@@ -178,13 +183,12 @@ def render(records: list[dict], floor: dict, page: Path, command: str, max_steps
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
-    add_common_arguments(parser, default_envs=ENV_ID, default_epochs=1, out="benchmarks/reproduce/runs")
+    add_common_arguments(parser, default_envs=ENV_ID, default_epochs=1)
     parser.add_argument("--settings", default=SETTINGS[0], help=f"comma-separated, of {', '.join(SETTINGS)}")
     parser.add_argument("--max-steps", type=int, default=100_000, help="env steps per run at most (default 100000)")
     parser.add_argument("--epoch-steps", type=int, default=2_000, help="env steps between tests (default 2000)")
     parser.add_argument("--test-episodes", type=int, default=50, help="test episodes per test (default 50)")
     parser.add_argument("--final-episodes", type=int, default=100, help="test episodes after the run (default 100)")
-    parser.add_argument("--page", default="docs/results/beyond_fetchpush.md", help="results page")
     args = parser.parse_args(argv)
     seeds = parse_seeds(args.seeds)
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
@@ -200,8 +204,9 @@ def main(argv: Sequence[str] | None = None) -> None:
             "a multiple of --epoch-steps"
         )
 
-    results = Path(args.out) / "beyond_fetchpush.jsonl"
-    floor = floors([ENV_ID], Path(args.out) / "floors.json")[ENV_ID]
+    out, pages = resolve_outputs(args, "beyond_fetchpush", SMOKE)
+    results = out / "beyond_fetchpush.jsonl"
+    floor = floors([ENV_ID], out / "floors.json")[ENV_ID]
     if not args.report_only:
         specs = [build_spec(s, args) for s in settings]
         run_all(
@@ -213,8 +218,10 @@ def main(argv: Sequence[str] | None = None) -> None:
             dask_address=args.dask_address,
             timeout=args.timeout,
         )
-    command = "python benchmarks/reproduce/beyond_fetchpush.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    render(load_records(results), floor, Path(args.page), command, args.max_steps, args.final_episodes)
+    command = command_line("beyond_fetchpush", argv)
+    records = load_records(results)
+    for page in pages:
+        render(records, floor, page, command, args.max_steps, args.final_episodes)
 
 
 if __name__ == "__main__":

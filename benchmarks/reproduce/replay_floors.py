@@ -2,11 +2,11 @@
 
 Runs written before the final test measured that floor itself (``floor_success`` and ``floor_reward`` in
 ``metrics.final``) get it here by replaying their test env's stream with zero actions
-(:func:`common.replayed_final_floor`). A run that resumed from a checkpoint before the test env's generators were
-saved with it drew other test episodes, so it is left without. Runs with the same env, seed and test schedule share
-one replay. The file is rewritten atomically.
+(:func:`sb3_aacher.experiment.replayed_final_floor`). A run that resumed from a checkpoint before the test env's
+generators were saved with it drew other test episodes, so it is left without. Runs with the same env, seed and test
+schedule share one replay. The file is rewritten atomically.
 
-    python benchmarks/reproduce/replay_floors.py benchmarks/reproduce/runs/table_4_1.jsonl
+    python -m benchmarks.reproduce.replay_floors benchmarks/reproduce/runs/table_4_1.jsonl
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from common import UsageError, main_guard, replayed_final_floor, resumed
+from benchmarks.reproduce.common import UsageError, main_guard
+from sb3_aacher.experiment import replayed_final_floor, resumed
 
 
 def _lacks_floor(record: dict | None) -> bool:

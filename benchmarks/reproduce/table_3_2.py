@@ -1,6 +1,6 @@
 """Tables 3.2-3.5 of the dissertation: episodes, env steps, epochs and seconds to a test success rate of 0.85.
 
-    python benchmarks/reproduce/table_3_2.py --envs FetchReach-v4,AuboReachFixed-v0 --seeds 0-9 --epochs 25
+    python -m benchmarks.reproduce.table_3_2 --envs FetchReach-v4,AuboReachFixed-v0 --seeds 0-9 --epochs 25
 
 Settings (``--settings``):
 
@@ -17,8 +17,8 @@ DoorOpening; 50 otherwise) x [2 episodes per worker, then 40 gradient steps], th
 run stops at its first epoch with a test success rate >= 0.85 (that epoch is the table's number) or after
 ``--epochs``. Env steps and episodes count all ``--n-envs`` workers. ``--schedule`` (``authors``, the default, or
 ``per-step``) is the target schedule of the two DDPG+HER settings (``DDPG`` is SB3's, per step); each schedule is a
-row of its own. Results go to ``<out>/table_3_2.jsonl`` (a rerun resumes), the page to ``--page`` with plots beside
-it in ``img/repro_table_3_2_<env>.png``.
+row of its own. Results go to ``<out>/table_3_2.jsonl`` (a rerun resumes), the page to ``<out>/table_3_2.md`` with
+plots beside it in ``img/repro_table_3_2_<env>.png`` (and with ``--write-docs`` to ``docs/results/``).
 """
 
 from __future__ import annotations
@@ -28,12 +28,11 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import (  # noqa: E402
-    RunSpec,
+from benchmarks.reproduce.common import (
     UsageError,
     add_common_arguments,
     check_positive,
+    command_line,
     floors,
     latest_groups,
     load_records,
@@ -44,12 +43,17 @@ from common import (  # noqa: E402
     parse_envs,
     parse_seeds,
     plot_curves,
+    resolve_outputs,
     run_all,
     schedule_label,
     write_page,
     zoo_gradient_steps,
     zoo_model_and_normalize,
 )
+from sb3_aacher.experiment import RunSpec
+
+#: ``--smoke``: the flags it overrides
+SMOKE = {"seeds": "0", "epochs": 1, "n_cycles": 1, "n_batches": 2}
 
 SETTINGS = ("DDPG+HER", "GA+DDPG+HER", "DDPG", "PPO", "A2C")
 THRESHOLD = 0.85
@@ -197,7 +201,7 @@ def render(records: list[dict], env_floors: dict[str, dict], page: Path, command
         f"- machine: {machine_line()}",
         f"- command (last run): `{command}`",
         "- numbers: mean [min, max] over the runs that reached 0.85; `k/n` runs reached it within the epoch cap. "
-        "Env steps and episodes count all workers; the paper's count one worker's (SPEC section 6). "
+        "Env steps and episodes count all workers; the paper's count one worker's (its section 3.6.5). "
         "Seconds are wall time on this machine with other runs sharing its cores.",
     ]
     for env_id in envs:
@@ -263,9 +267,7 @@ def render(records: list[dict], env_floors: dict[str, dict], page: Path, command
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
-    add_common_arguments(
-        parser, default_envs="FetchReach-v4,AuboReachFixed-v0", default_epochs=50, out="benchmarks/reproduce/runs"
-    )
+    add_common_arguments(parser, default_envs="FetchReach-v4,AuboReachFixed-v0", default_epochs=50)
     parser.add_argument("--settings", default="DDPG+HER,GA+DDPG+HER", help=f"comma-separated, of {', '.join(SETTINGS)}")
     parser.add_argument("--n-envs", type=int, default=1, help="training workers per run (default 1)")
     parser.add_argument(
@@ -282,7 +284,6 @@ def main(argv: Sequence[str] | None = None) -> None:
         action="store_true",
         help="off-policy batch x --n-envs, as the authors' MPI gradient averaging (settings get the suffix ' (MPI batch)')",
     )
-    parser.add_argument("--page", default="docs/results/table_3_2.md", help="results page (default docs/results/table_3_2.md)")
     args = parser.parse_args(argv)
     seeds, envs = parse_seeds(args.seeds), parse_envs(args.envs)
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
@@ -292,8 +293,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.n_batches is not None and args.n_batches < 0:
         raise UsageError(f"--n-batches {args.n_batches}: must be >= 0")
 
-    results = Path(args.out) / "table_3_2.jsonl"
-    env_floors = floors(envs, Path(args.out) / "floors.json")
+    out, pages = resolve_outputs(args, "table_3_2", SMOKE)
+    results = out / "table_3_2.jsonl"
+    env_floors = floors(envs, out / "floors.json")
     specs = [build_specs(setting, env_id, args) for env_id in envs for setting in settings]
     if not args.report_only:
         run_all(
@@ -305,8 +307,10 @@ def main(argv: Sequence[str] | None = None) -> None:
             dask_address=args.dask_address,
             timeout=args.timeout,
         )
-    command = "python benchmarks/reproduce/table_3_2.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    render(load_records(results), env_floors, Path(args.page), command)
+    command = command_line("table_3_2", argv)
+    records = load_records(results)
+    for page in pages:
+        render(records, env_floors, page, command)
 
 
 if __name__ == "__main__":

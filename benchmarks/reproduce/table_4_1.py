@@ -1,6 +1,6 @@
 """Table 4.1 of the dissertation: success rate, reward and average Q at epoch 25 for DDPG+HER, A10C10 and A20C20.
 
-    python benchmarks/reproduce/table_4_1.py --envs FetchReach-v4,AuboReach-v0 --seeds 0-2 --n-envs 1,6
+    python -m benchmarks.reproduce.table_4_1 --envs FetchReach-v4,AuboReach-v0 --seeds 0-2 --n-envs 1,6
 
 Every setting is :class:`sb3_aacher.AACHER` with the dissertation's setup (``zoo_configs/aacher.yml``: lr 1e-3,
 gamma 0.98, tau 0.05, action_l2 1, clipped returns, noise_eps 0.2, random_eps 0.3, 3 x 256, HER future k=4,
@@ -14,7 +14,8 @@ An epoch is 15 cycles x [2 episodes of 50 steps per worker, then 15 gradient ste
 ``--n-envs 1`` is 25 x 15 x 100 = 37,500 env steps; ``--n-envs 6`` (the authors' ``num_cpu``) 225,000, with the same
 number of gradient steps. The authors' MPI workers each sampled a batch of 256 and averaged their gradients, so each of
 their gradient steps saw 256 x workers samples; ``--mpi-batch`` does the same here (batch 1536 at 6 workers). Results go
-to ``<out>/table_4_1.jsonl`` (a rerun resumes), the page to ``--page``.
+to ``<out>/table_4_1.jsonl`` (a rerun resumes), the page to ``<out>/table_4_1.md`` (and with ``--write-docs`` to
+``docs/results/table_4_1.md``).
 """
 
 from __future__ import annotations
@@ -27,12 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import (  # noqa: E402
-    RunSpec,
+from benchmarks.reproduce.common import (
     UsageError,
     add_common_arguments,
     check_positive,
+    command_line,
     floors,
     latest_groups,
     load_records,
@@ -43,12 +43,17 @@ from common import (  # noqa: E402
     parse_envs,
     parse_seeds,
     plot_curves,
+    resolve_outputs,
     run_all,
     schedule_label,
     write_page,
     zoo_gradient_steps,
     zoo_model_and_normalize,
 )
+from sb3_aacher.experiment import RunSpec
+
+#: ``--smoke``: the flags it overrides
+SMOKE = {"seeds": "0", "epochs": 1, "n_cycles": 1, "test_episodes": 10}
 
 #: setting -> (actors, critics)
 SETTINGS = {"DDPG+HER": (1, 1), "A10C10": (10, 10), "A20C20": (20, 20)}
@@ -245,7 +250,7 @@ def render(records: list[dict], env_floors: dict[str, dict], page: Path, command
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
-    add_common_arguments(parser, default_envs="FetchReach-v4,AuboReach-v0", default_epochs=25, out="benchmarks/reproduce/runs")
+    add_common_arguments(parser, default_envs="FetchReach-v4,AuboReach-v0", default_epochs=25)
     parser.add_argument("--settings", default=",".join(SETTINGS), help=f"comma-separated, of {', '.join(SETTINGS)}")
     parser.add_argument("--n-envs", default="1", help="comma-separated worker counts (budgets), e.g. '1,6' (default 1)")
     parser.add_argument("--n-cycles", type=int, default=15, help="cycles per epoch (default 15)")
@@ -253,7 +258,6 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument(
         "--mpi-batch", action="store_true", help="batch size x workers, as the authors' MPI gradient averaging"
     )
-    parser.add_argument("--page", default="docs/results/table_4_1.md", help="results page (default docs/results/table_4_1.md)")
     args = parser.parse_args(argv)
     seeds, envs = parse_seeds(args.seeds), parse_envs(args.envs)
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
@@ -266,8 +270,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     check_positive(epochs=args.epochs, workers=args.workers, n_cycles=args.n_cycles, test_episodes=args.test_episodes)
     check_positive(**{f"n_envs {n}": n for n in budgets})
 
-    results = Path(args.out) / "table_4_1.jsonl"
-    env_floors = floors(envs, Path(args.out) / "floors.json")
+    out, pages = resolve_outputs(args, "table_4_1", SMOKE)
+    results = out / "table_4_1.jsonl"
+    env_floors = floors(envs, out / "floors.json")
     specs = [build_spec(s, env_id, n, args) for n in budgets for env_id in envs for s in settings]
     if not args.report_only:
         run_all(
@@ -279,8 +284,10 @@ def main(argv: Sequence[str] | None = None) -> None:
             dask_address=args.dask_address,
             timeout=args.timeout,
         )
-    command = "python benchmarks/reproduce/table_4_1.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    render(load_records(results), env_floors, Path(args.page), command)
+    command = command_line("table_4_1", argv)
+    records = load_records(results)
+    for page in pages:
+        render(records, env_floors, page, command)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,9 @@
 """The target registry: built-in targets by module path, external ones through the ``ga_tune.targets`` entry points.
 
-Nothing is imported until a name is asked for: ``get_target("ddpg_her")`` imports :mod:`ga_tune.targets.ddpg_her`
-only, and an entry point (``limo``) is loaded only by ``get_target("limo")``.
+Nothing is imported until a name is asked for: ``get_target("ddpg_her")`` loads the entry point of that name only
+(``sb3_aacher.ga_targets.ddpg_her``), and ``get_target("limo")`` only ``limo_py.ga_target``. The one built-in target
+is ``python`` (any importable function); the RL targets ``ddpg_her``, ``aacher`` and ``sb3`` come from sb3-aacher's
+entry points, so ``ga_tune`` imports nothing of the packages it tunes.
 """
 
 from __future__ import annotations
@@ -15,12 +17,7 @@ from ga_tune.targets.base import Params, Target, TargetSpec
 ENTRY_POINT_GROUP = "ga_tune.targets"
 
 #: name -> "module:attribute" of a TargetSpec
-BUILTIN_TARGETS = {
-    "ddpg_her": "ga_tune.targets.ddpg_her:TARGET",
-    "aacher": "ga_tune.targets.aacher:TARGET",
-    "sb3": "ga_tune.targets.sb3:TARGET",
-    "python": "ga_tune.targets.python:TARGET",
-}
+BUILTIN_TARGETS = {"python": "ga_tune.targets.python:TARGET"}
 
 
 def available_targets() -> dict[str, str]:

@@ -11,7 +11,7 @@ import pytest  # noqa: E402
 from aubo_envs.kinematics import JOINT_NAMES, URDF_LINK_MASSES, ArmKinematics, forward_kinematics  # noqa: E402
 from aubo_envs.robot import AUBO_I5_MAX_VELOCITY, JointBackend, MujocoBackend, load_model  # noqa: E402
 
-#: SPEC section 4: forward kinematics at zero angles puts wrist3 at about (0, -0.2155, 1.0085) m.
+#: aubo_description's aubo_i5.urdf: forward kinematics at zero angles puts wrist3 at about (0, -0.2155, 1.0085) m.
 WRIST3_AT_ZERO = np.array([0.0, -0.2155, 1.0085])
 
 

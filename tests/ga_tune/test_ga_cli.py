@@ -1,8 +1,10 @@
 """The command line: help, one clear message and exit code 2 for bad input, the lazy target registry."""
 
+import re
 import subprocess
 import sys
 from importlib.metadata import EntryPoint
+from pathlib import Path
 
 import pytest
 import yaml
@@ -221,13 +223,13 @@ def test_help_explains_every_flag(capsys):
 def test_registry_loads_entry_points_lazily(monkeypatch):
     fake = [
         EntryPoint("broken", "no_such_package.ga_target:TARGET", registry.ENTRY_POINT_GROUP),
-        EntryPoint("ddpg_her", "no_such_package:TARGET", registry.ENTRY_POINT_GROUP),
+        EntryPoint("python", "no_such_package:TARGET", registry.ENTRY_POINT_GROUP),
         EntryPoint("onemax_plugin", "ga_fitness_helpers:PLUGIN", registry.ENTRY_POINT_GROUP),
         EntryPoint("renamed", "ga_fitness_helpers:PLUGIN", registry.ENTRY_POINT_GROUP),
     ]
     monkeypatch.setattr(registry, "entry_points", lambda group: fake if group == registry.ENTRY_POINT_GROUP else [])
-    assert list(registry.available_targets())[:4] == ["ddpg_her", "aacher", "sb3", "python"]
-    assert registry.available_targets()["ddpg_her"] == "ga_tune.targets.ddpg_her:TARGET"  # built-ins win
+    assert list(registry.available_targets()) == ["python", "broken", "onemax_plugin", "renamed"]
+    assert registry.available_targets()["python"] == "ga_tune.targets.python:TARGET"  # built-ins win
     assert registry.get_target("python").name == "python"  # a broken plug-in does not break the others
     with pytest.raises(ConfigError, match="target 'broken' .* could not be loaded"):
         registry.get_target("broken")
@@ -262,16 +264,39 @@ def test_a_plugin_target_runs_through_the_cli_with_its_own_flag(monkeypatch, tmp
     assert best == {"onemax_plugin": {"b0": 1, "b1": 1, "b2": 1, "b3": 1}}  # 16 chromosomes, 36 candidates: found
 
 
-def test_the_limo_entry_point_is_registered_but_not_imported():
-    assert registry.available_targets()["limo"] == "limo_py.ga_target:TARGET"
+def test_the_packages_targets_are_entry_points():
+    """ga_tune knows the RL and LIMO targets only through the entry points their packages declare."""
+    found = registry.available_targets()
+    assert {name: found[name] for name in ("ddpg_her", "aacher", "sb3", "limo")} == {
+        "ddpg_her": "sb3_aacher.ga_targets.ddpg_her:TARGET",
+        "aacher": "sb3_aacher.ga_targets.aacher:TARGET",
+        "sb3": "sb3_aacher.ga_targets.sb3:TARGET",
+        "limo": "limo_py.ga_target:TARGET",
+    }
+    assert registry.BUILTIN_TARGETS == {"python": "ga_tune.targets.python:TARGET"}
 
 
-def test_python_targets_start_without_torch_sb3_limo_or_zoo():
+def test_ga_tune_imports_nothing_it_tunes():
+    """No module of ga_tune names sb3_aacher, limo_py or aubo_envs: the dependency points one way."""
+    import ga_tune
+
+    root = Path(ga_tune.__file__).parent
+    offenders = [
+        f"{path.relative_to(root)}: {package}"
+        for path in root.rglob("*.py")
+        for package in ("sb3_aacher", "limo_py", "aubo_envs")
+        if re.search(rf"^\s*(from|import) {package}\b", path.read_text(), re.MULTILINE)
+    ]
+    assert offenders == []
+
+
+def test_targets_load_without_torch_sb3_limo_or_zoo():
+    """ga-tune starts fast: loading the CLI and the RL targets' specs imports no torch, SB3, env, LIMO or zoo."""
     code = (
-        "import sys; import ga_tune.cli, ga_tune.tuner, ga_tune.report, ga_tune.targets.ddpg_her, ga_tune.targets.aacher, "
-        "ga_tune.targets.sb3; from ga_tune.targets import get_target; get_target('python'); get_target('ddpg_her'); "
-        "bad = [m for m in ('torch', 'stable_baselines3', 'limo_py', 'rl_zoo3', 'optuna', 'sb3_aacher') if m in sys.modules]; "
-        "print(bad); sys.exit(1 if bad else 0)"
+        "import sys; import ga_tune.cli, ga_tune.tuner, ga_tune.report; from ga_tune.targets import get_target; "
+        "[get_target(name) for name in ('python', 'ddpg_her', 'aacher', 'sb3')]; "
+        "bad = [m for m in ('torch', 'stable_baselines3', 'gymnasium', 'limo_py', 'rl_zoo3', 'optuna', 'sb3_aacher.aacher') "
+        "if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr

@@ -21,7 +21,7 @@ from ga_tune.space import (
     genome_key,
     uniform_bits,
 )
-from ga_tune.targets.ddpg_her import paper_space
+from sb3_aacher.ga_targets.ddpg_her import paper_space
 
 
 def all_codes(gene):
@@ -56,7 +56,7 @@ def test_bit_counts_follow_range_and_step():
     assert LogFloatGene("lr", 1e-5, 1e-2, levels=64).n_bits == 6
     assert [uniform_bits(n) for n in (2, 3, 5, 10, 64, 100, 1001)] == [1, 4, 4, 5, 6, 9, 12]
     assert paper_space().n_bits == 72
-    assert paper_space().with_encoding("clip", PAPER_BITS).n_bits == 66  # SPEC: 66 bits for the six RL hyperparameters
+    assert paper_space().with_encoding("clip", PAPER_BITS).n_bits == 66  # section 3.5: 66 bits for the six RL hyperparameters
 
 
 @pytest.mark.parametrize("gene", SHARE_GENES, ids=lambda g: f"{g.kind}-{g.n_levels}")

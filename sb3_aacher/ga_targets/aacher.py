@@ -18,18 +18,16 @@ from typing import Any
 from ga_tune.errors import ConfigError
 from ga_tune.space import IntGene, SearchSpace
 from ga_tune.targets.base import Params, TargetSpec, require_known_genes
-from ga_tune.targets.ddpg_her import DEFAULTS, GENES, paper_space, sb3_keywords
-from ga_tune.targets.rl import (
+from sb3_aacher.ga_targets.ddpg_her import DEFAULTS, GENES, paper_space, sb3_keywords
+from sb3_aacher.ga_targets.rl import (
     RL_PRELOAD,
     RLSettings,
     add_rl_arguments,
     add_schedule_argument,
-    is_goal_env,
-    make_envs,
     merged,
     off_policy_keywords,
     policy_keywords,
-    run_epochs,
+    run_fitness,
     schedule_keywords,
     start_worker_torch,
     zoo_common,
@@ -88,9 +86,11 @@ class AACHERFitness:
 
     def _choices(self, params: Params) -> tuple[RLSettings, dict[str, Any]]:
         """The settings and AACHER keywords of one candidate: its genes where it has them, else the flags."""
-        settings = replace(
-            self.settings, **{name: int(params[name]) for name in ("batch_size", "n_batches") if name in params}
-        )
+        settings = self.settings
+        if "batch_size" in params:
+            settings = replace(settings, batch_size=int(params["batch_size"]))
+        if "n_batches" in params:
+            settings = replace(settings, n_batches=int(params["n_batches"]))
         choices: dict[str, Any] = {}
         for name, flag in (("n_actors", self.n_actors), ("n_critics", self.n_critics)):
             if name in params:
@@ -108,29 +108,28 @@ class AACHERFitness:
     def __call__(self, params: Params, seed: int) -> tuple[float, dict[str, Any]]:
         start_worker_torch()
         from sb3_aacher import AACHER
+        from sb3_aacher.experiment import is_goal_env
 
         settings, choices = self._choices(params)
-        env, eval_env = make_envs(settings, seed, normalize=True)
-        her = is_goal_env(env)
-        model = AACHER(
-            "MultiInputPolicy" if her else "MlpPolicy",
-            env,
-            n_actors=choices["n_actors"],
-            n_critics=choices["n_critics"],
-            action_l2=self.action_l2,
-            clip_return=choices["clip_return"],
-            policy_kwargs=policy_keywords(settings, layer_norm=choices["layer_norm"]),
-            seed=seed,
-            device=settings.device,
-            **off_policy_keywords(settings, her, fast_her=True),
-            **schedule_keywords(settings),
-            **sb3_keywords(merged(params, DEFAULTS)),
-        )
-        try:
-            return run_epochs(model, eval_env, settings)
-        finally:
-            env.close()
-            eval_env.close()
+
+        def make_model(env: Any) -> AACHER:
+            her = is_goal_env(env)
+            return AACHER(
+                "MultiInputPolicy" if her else "MlpPolicy",
+                env,
+                n_actors=choices["n_actors"],
+                n_critics=choices["n_critics"],
+                action_l2=self.action_l2,
+                clip_return=choices["clip_return"],
+                policy_kwargs=policy_keywords(settings, layer_norm=choices["layer_norm"]),
+                seed=seed,
+                device=settings.device,
+                **off_policy_keywords(settings, her, fast_her=True),
+                **schedule_keywords(settings),
+                **sb3_keywords(merged(params, DEFAULTS)),
+            )
+
+        return run_fitness(make_model, settings, seed)
 
     def best_config(self, params: Params) -> dict[str, Any]:
         """rl-zoo3 hyperparameters for ``sb3_aacher.AACHER``."""

@@ -1,6 +1,6 @@
 """What the RL targets share: their flags, the env, the epoch schedule and the fitness ``1 / epochs to target``.
 
-Fitness (SPEC section 3): train epoch by epoch (:func:`sb3_aacher.epochs.train_epochs`) until the test success
+Fitness (the dissertation's section 3.5): train epoch by epoch (:func:`sb3_aacher.epochs.train_epochs`) until the test success
 rate has been ``>= threshold`` for ``consecutive`` epochs; the fitness is ``1 / that epoch``. A run that never gets
 there within ``max_epochs`` scores ``unreached_fitness``: 0 by default, or ``1/max_epochs`` as in the authors' code
 (which cannot tell "reached at the last epoch" from "never reached"). Metrics keep the whole curve: success rate,
@@ -17,7 +17,6 @@ torch, SB3 and the envs are imported inside the calls only, never when ``ga-tune
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,7 +24,7 @@ from ga_tune.errors import ConfigError
 from ga_tune.targets.base import Params
 
 #: what the forkserver imports once for the RL targets
-RL_PRELOAD = ("torch", "stable_baselines3", "gymnasium", "gymnasium_robotics", "sb3_aacher.epochs")
+RL_PRELOAD = ("torch", "stable_baselines3", "gymnasium", "gymnasium_robotics", "sb3_aacher.epochs", "sb3_aacher.experiment")
 
 HER_REPLAY_KWARGS = {"goal_selection_strategy": "future", "n_sampled_goal": 4}
 
@@ -161,44 +160,20 @@ def _unreached(value: Any) -> float | str:
         raise ConfigError(f"unreached_fitness={value!r} must be a number or '1/max_epochs'") from None
 
 
-def import_env_modules(settings: RLSettings) -> None:
-    import gymnasium as gym
-
-    try:
-        import gymnasium_robotics
-
-        gym.register_envs(gymnasium_robotics)
-    except ImportError:
-        pass
-    for module in settings.env_module:
-        importlib.import_module(module)
-
-
-def make_envs(settings: RLSettings, seed: int, *, normalize: bool) -> tuple[Any, Any]:
-    """The training VecEnv (``VecNormalize`` on observations if ``normalize``) and a separate test VecEnv."""
-    from stable_baselines3.common.env_util import make_vec_env
-
-    from sb3_aacher.common.normalize import AUTHORS_NORMALIZER, GoalVecNormalize
+def normalizer(settings: RLSettings) -> dict[str, Any]:
+    """The ``GoalVecNormalize`` keywords of the ``--schedule``: baselines' clip to +-5, and for ``authors`` its raw
+    clip to 200 and std floor of 0.01."""
+    from sb3_aacher.common.normalize import AUTHORS_NORMALIZER
     from sb3_aacher.presets import BASELINES_NORMALIZE
 
-    import_env_modules(settings)
-    env = make_vec_env(settings.env, n_envs=settings.n_envs, seed=seed)
-    if normalize:
-        env = GoalVecNormalize(env, **BASELINES_NORMALIZE, **(AUTHORS_NORMALIZER if settings.authors else {}))
-    eval_env = make_vec_env(settings.env, n_envs=1, seed=seed + 10_000)
-    return env, eval_env
+    return {**BASELINES_NORMALIZE, **(AUTHORS_NORMALIZER if settings.authors else {})}
 
 
-def is_goal_env(env: Any) -> bool:
-    from gymnasium import spaces
-
-    space = env.observation_space
-    return isinstance(space, spaces.Dict) and {"observation", "achieved_goal", "desired_goal"} <= set(space.spaces)
-
-
-def run_epochs(model: Any, eval_env: Any, settings: RLSettings) -> tuple[float, dict[str, Any]]:
-    """Train ``model`` until the target is reached or ``max_epochs``; return (fitness, metrics)."""
-    from sb3_aacher.epochs import EpochSchedule, first_epoch_reaching, history_curves, train_epochs
+def run_fitness(make_model: Any, settings: RLSettings, seed: int, *, normalize: bool = True) -> tuple[float, dict[str, Any]]:
+    """Train ``make_model(env)`` (:func:`sb3_aacher.experiment.run_experiment`) until the target is reached or
+    ``max_epochs``; return (fitness, metrics)."""
+    from sb3_aacher.epochs import EpochSchedule
+    from sb3_aacher.experiment import run_experiment
 
     schedule = EpochSchedule(
         n_epochs=settings.max_epochs,
@@ -207,15 +182,19 @@ def run_epochs(model: Any, eval_env: Any, settings: RLSettings) -> tuple[float, 
         n_batches=settings.n_batches,
         n_test_episodes=settings.n_test_episodes,
     )
-
-    def reached(history: list) -> bool:
-        return first_epoch_reaching([r.success_rate for r in history], settings.threshold, settings.consecutive) is not None
-
-    history = train_epochs(model, eval_env, schedule, stop=reached)
-    epochs = first_epoch_reaching([r.success_rate for r in history], settings.threshold, settings.consecutive)
-    fitness = 1.0 / epochs if epochs is not None else settings.unreached()
-    metrics = {"epochs_to_target": epochs, "epochs_run": len(history), **history_curves(history)}
-    return fitness, metrics
+    metrics = run_experiment(
+        make_model,
+        settings.env,
+        seed=seed,
+        n_envs=settings.n_envs,
+        schedule=schedule,
+        normalize=normalizer(settings) if normalize else None,
+        env_modules=settings.env_module,
+        threshold=settings.threshold,
+        consecutive=settings.consecutive,
+    )
+    epochs = metrics["epochs_to_target"]
+    return (1.0 / epochs if epochs is not None else settings.unreached()), metrics
 
 
 def off_policy_keywords(settings: RLSettings, her: bool, *, fast_her: bool = False) -> dict[str, Any]:
@@ -224,10 +203,11 @@ def off_policy_keywords(settings: RLSettings, her: bool, *, fast_her: bool = Fal
     :param fast_her: :class:`sb3_aacher.FastHerReplayBuffer` (the same batches, faster; ``best.yaml`` then needs
         ``aacher-zoo``) instead of SB3's ``HerReplayBuffer``
     """
-    if fast_her:
-        from sb3_aacher import FastHerReplayBuffer as her_buffer
-    else:
-        from stable_baselines3 import HerReplayBuffer as her_buffer
+    from stable_baselines3 import HerReplayBuffer
+
+    from sb3_aacher import FastHerReplayBuffer
+
+    her_buffer: type = FastHerReplayBuffer if fast_her else HerReplayBuffer
 
     keywords: dict[str, Any] = {"buffer_size": settings.buffer_size, "batch_size": settings.batch_size, "learning_starts": 0}
     if her:
@@ -261,7 +241,9 @@ def zoo_common(settings: RLSettings, her: bool, *, fast_her: bool = False) -> di
     """The rl-zoo3 keys every RL target writes to ``best.yaml`` (episode length T from the env spec)."""
     import gymnasium as gym
 
-    import_env_modules(settings)
+    from sb3_aacher.experiment import register_envs
+
+    register_envs(settings.env_module)
     horizon = gym.spec(settings.env).max_episode_steps or 0
     steps_per_cycle = settings.episodes_per_cycle * horizon
     config: dict[str, Any] = {

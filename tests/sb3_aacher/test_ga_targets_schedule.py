@@ -6,18 +6,21 @@ from __future__ import annotations
 import pytest
 
 from ga_tune.errors import ConfigError
-from ga_tune.targets import ddpg_her as ddpg_her_module
 from ga_tune.targets import get_target
+from sb3_aacher.experiment import make_envs
+from sb3_aacher.ga_targets import ddpg_her as ddpg_her_module
+from sb3_aacher.ga_targets.rl import normalizer
 
 
 def _built_model(monkeypatch, schedule: str | None):
     built = {}
 
-    def capture(model, eval_env, settings):
-        built.update(model=model, env=model.get_env())
+    def capture(make_model, settings, seed, *, normalize=True):
+        env, eval_env = make_envs(settings.env, n_envs=1, seed=seed, normalize=normalizer(settings) if normalize else None)
+        built.update(model=make_model(env), env=env)
         return 0.0, {}
 
-    monkeypatch.setattr(ddpg_her_module, "run_epochs", capture)
+    monkeypatch.setattr(ddpg_her_module, "run_fitness", capture)
     spec = get_target("ddpg_her")
     options = {**spec.option_defaults(), "env": "FetchReach-v4", "n_batches": 7, "buffer_size": 1000}
     if schedule is not None:

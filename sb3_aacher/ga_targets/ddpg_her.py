@@ -1,6 +1,6 @@
 """The ``ddpg_her`` target: GA+DDPG+HER, baselines' DDPG+HER (:class:`sb3_aacher.presets.BaselinesDDPG`) with HER.
 
-The six genes of SPEC section 2, in chromosome order, each in [0, 1] with step 0.001:
+The six genes of the dissertation's section 3.5 (Table 3.1), in chromosome order, each in [0, 1] with step 0.001:
 ``polyak`` (baselines convention; SB3's ``tau = 1 - polyak``), ``gamma``, ``critic_lr``, ``actor_lr``,
 ``random_eps`` (probability of a uniformly random action) and ``noise_eps`` (std of the Gaussian action noise in the
 scaled action space). Genes left out of a user ``--space`` keep the baselines values
@@ -15,17 +15,15 @@ from typing import Any
 
 from ga_tune.space import FloatGene, SearchSpace
 from ga_tune.targets.base import Params, TargetSpec, require_known_genes
-from ga_tune.targets.rl import (
+from sb3_aacher.ga_targets.rl import (
     RL_PRELOAD,
     RLSettings,
     add_rl_arguments,
     add_schedule_argument,
-    is_goal_env,
-    make_envs,
     merged,
     off_policy_keywords,
     policy_keywords,
-    run_epochs,
+    run_fitness,
     schedule_keywords,
     start_worker_torch,
     zoo_common,
@@ -57,32 +55,30 @@ def sb3_keywords(params: dict[str, Any]) -> dict[str, Any]:
 
 
 class DDPGHERFitness:
-    """``1 / epochs to target`` of DDPG+HER with the given hyperparameters (see :mod:`ga_tune.targets.rl`)."""
+    """``1 / epochs to target`` of DDPG+HER with the given hyperparameters (see :mod:`sb3_aacher.ga_targets.rl`)."""
 
     def __init__(self, settings: RLSettings) -> None:
         self.settings = settings
 
     def __call__(self, params: Params, seed: int) -> tuple[float, dict[str, Any]]:
         start_worker_torch()
+        from sb3_aacher.experiment import is_goal_env
         from sb3_aacher.presets import BaselinesDDPG
 
-        env, eval_env = make_envs(self.settings, seed, normalize=True)
-        her = is_goal_env(env)
-        model = BaselinesDDPG(
-            "MultiInputPolicy" if her else "MlpPolicy",
-            env,
-            policy_kwargs=policy_keywords(self.settings),
-            seed=seed,
-            device=self.settings.device,
-            **off_policy_keywords(self.settings, her, fast_her=True),
-            **schedule_keywords(self.settings),
-            **sb3_keywords(merged(params, DEFAULTS)),
-        )
-        try:
-            return run_epochs(model, eval_env, self.settings)
-        finally:
-            env.close()
-            eval_env.close()
+        def make_model(env: Any) -> BaselinesDDPG:
+            her = is_goal_env(env)
+            return BaselinesDDPG(
+                "MultiInputPolicy" if her else "MlpPolicy",
+                env,
+                policy_kwargs=policy_keywords(self.settings),
+                seed=seed,
+                device=self.settings.device,
+                **off_policy_keywords(self.settings, her, fast_her=True),
+                **schedule_keywords(self.settings),
+                **sb3_keywords(merged(params, DEFAULTS)),
+            )
+
+        return run_fitness(make_model, self.settings, seed)
 
     def best_config(self, params: Params) -> dict[str, Any]:
         """rl-zoo3 hyperparameters (algorithm class: :class:`sb3_aacher.presets.BaselinesDDPG`)."""

@@ -16,14 +16,12 @@ from ga_tune.config import read_yaml
 from ga_tune.errors import ConfigError
 from ga_tune.space import SearchSpace
 from ga_tune.targets.base import Params, TargetSpec, require_known_genes
-from ga_tune.targets.rl import (
+from sb3_aacher.ga_targets.rl import (
     RL_PRELOAD,
     RLSettings,
     add_rl_arguments,
-    is_goal_env,
-    make_envs,
     off_policy_keywords,
-    run_epochs,
+    run_fitness,
     start_worker_torch,
     zoo_common,
     zoo_dict,
@@ -73,20 +71,22 @@ class SB3Fitness:
 
     def __call__(self, params: Params, seed: int) -> tuple[float, dict[str, Any]]:
         start_worker_torch()
+        from sb3_aacher.experiment import is_goal_env
+
         algorithm, off_policy = self._algorithm()
-        env, eval_env = make_envs(self.settings, seed, normalize=self.normalize)
-        her = is_goal_env(env)
-        keywords: dict[str, Any] = {"policy_kwargs": {"net_arch": list(self.settings.net_arch)}}
-        if off_policy:
-            keywords.update(off_policy_keywords(self.settings, her))
-        keywords.update(self.hyperparams)
-        keywords.update(params)
-        model = algorithm("MultiInputPolicy" if her else "MlpPolicy", env, seed=seed, device=self.settings.device, **keywords)
-        try:
-            return run_epochs(model, eval_env, self.settings)
-        finally:
-            env.close()
-            eval_env.close()
+
+        def make_model(env: Any) -> Any:
+            her = is_goal_env(env)
+            keywords: dict[str, Any] = {"policy_kwargs": {"net_arch": list(self.settings.net_arch)}}
+            if off_policy:
+                keywords.update(off_policy_keywords(self.settings, her))
+            keywords.update(self.hyperparams)
+            keywords.update(params)
+            return algorithm(
+                "MultiInputPolicy" if her else "MlpPolicy", env, seed=seed, device=self.settings.device, **keywords
+            )
+
+        return run_fitness(make_model, self.settings, seed, normalize=self.normalize)
 
     def best_config(self, params: Params) -> dict[str, Any]:
         algorithm, off_policy = self._algorithm()
@@ -142,7 +142,7 @@ def algorithm_keywords(name: str) -> list[str]:
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
     algorithm = find_algorithm(name)
-    known = [keyword for keyword in inspect.signature(algorithm.__init__).parameters if keyword not in NOT_GENES]
+    known = [keyword for keyword in inspect.signature(algorithm).parameters if keyword not in NOT_GENES]
     return known + ["random_eps", "noise_eps"] if issubclass(algorithm, OffPolicyAlgorithm) else known
 
 
