@@ -4,6 +4,7 @@ sequences not used in tuning. Writes ``docs/results/limo_synth.md`` and plots ``
 
     python benchmarks/limo_synth.py                      # the documented run (hours on 2 cores, most of it the GA)
     python benchmarks/limo_synth.py --frames 60 --skip-ga  # a quick look
+    python benchmarks/limo_synth.py --speed-only           # the speed table alone, printed (page unchanged)
 
 The GA part runs ``ga-tune --target limo`` into ``benchmarks/runs/limo_synth_ga`` (kept in git, so that a GA longer
 than one sitting resumes where it stopped), or resumes it there: a finished run is reused, so the GA can run first on
@@ -31,7 +32,7 @@ from _page import write_page
 from limo_py.config import LimoConfig
 from limo_py.kitti import KittiFormatError, KittiSequence
 from limo_py.metrics import KITTI_LENGTHS, ape_rmse, kitti_errors
-from limo_py.pipeline import run_sequence
+from limo_py.pipeline import STAGES, run_sequence
 from limo_py.plots import plot_errors, plot_trajectories
 from limo_py.synth import SensorRig, write_sequence
 
@@ -137,7 +138,7 @@ def ba_solver_comparison() -> list[tuple[str, float, float, float]]:
         points = problems._landmarks(rng, 300)
         keyframes = problems._keyframes(truth, points, rng, outlier_fraction=0.08)
         start = problems._perturb(truth, rng)
-        config = LimoConfig(ba_solver=solver, ba_max_iterations=iterations)
+        config = LimoConfig().replace(**{"ba.solver": solver, "ba.max_iterations": iterations})
         landmarks = select_landmarks(keyframes, start, problems.K, config, {})
         begin = time.perf_counter()
         result = bundle_adjust(start, landmarks, problems.K, config)
@@ -185,6 +186,38 @@ def pick_best(ok: list[dict], fitness: Any, top: int) -> tuple[dict[str, float |
     return params, mean
 
 
+def speed_section(data: Path, frames: int, repeats: int, cores: str) -> list[str]:
+    """
+    limo_py (defaults) and KISS-ICP on the same KITTI-resolution sequence, run alternately ``repeats`` times each so
+    that both see the same load; :return: the page's lines (median s/frame, their ratio, limo_py's stages).
+    """
+    sequence = ensure_sequence(data, "speed04", "04", 2, frames, SensorRig(scale=1.0))
+    load_before = load_average()
+    limo_seconds, kiss_seconds, stages = [], [], []
+    for _ in range(repeats):
+        _, stats = run_sequence(sequence, LimoConfig(), progress=False)
+        limo_seconds.append(stats.seconds_per_frame)
+        stages.append({stage: seconds / len(stats.seconds) for stage, seconds in stats.stage_seconds.items()})
+        kiss_seconds.append(run_kiss_icp(sequence)[1])
+    limo, kiss = float(np.median(limo_seconds)), float(np.median(kiss_seconds))
+    per_stage = {stage: float(np.median([s[stage] for s in stages])) for stage in STAGES}
+    return [
+        f"## Speed at KITTI resolution (1241x376), on cores {cores}",
+        "",
+        "| method | s/frame | goal |",
+        "|---|---|---|",
+        f"| limo_py | {limo:.3f} | <= 0.1 (LIMO in C++: about 0.2) |",
+        f"| KISS-ICP | {kiss:.3f} | |",
+        "",
+        f"limo_py / KISS-ICP time ratio: {limo / kiss:.1f}. Median of {repeats} alternating runs each, processing time "
+        f"only (files read outside the timer), {frames} frames of preset 04; limo_py runs on one thread, KISS-ICP on "
+        f"as many as it takes. limo_py's stages (s/frame): "
+        + ", ".join(f"{stage} {seconds:.3f}" for stage, seconds in per_stage.items())
+        + f". Load average before {load_before}, after {load_average()}.",
+        "",
+    ]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", default=str(ROOT / "data" / "synth"), help="where the synthetic sequences are kept")
@@ -193,6 +226,8 @@ def main(argv: list[str] | None = None) -> int:
         "--scale", type=float, default=1.0, help="image scale of the accuracy and tuning sequences (1: KITTI's 1241x376)"
     )
     parser.add_argument("--speed-frames", type=int, default=40, help="frames of the full-resolution speed sequence")
+    parser.add_argument("--speed-repeats", type=int, default=3, help="alternating limo_py / KISS-ICP runs (default 3)")
+    parser.add_argument("--speed-only", action="store_true", help="print the speed table only (the page is left as it is)")
     parser.add_argument("--tune-frames", type=int, default=80, help="frames of each tuning sequence used by the GA")
     parser.add_argument("--population", type=int, default=16, help="GA population (default 16)")
     parser.add_argument("--generations", type=int, default=5, help="steady-state GA steps (default 5)")
@@ -209,6 +244,9 @@ def main(argv: list[str] | None = None) -> int:
     images.mkdir(parents=True, exist_ok=True)
     rig = SensorRig(scale=args.scale)
     cores = pin_to_two_cores()
+    if args.speed_only:
+        print("\n".join(speed_section(data, args.speed_frames, args.speed_repeats, cores)))
+        return 0
     load_before = load_average()
     started = time.time()
 
@@ -267,23 +305,8 @@ def main(argv: list[str] | None = None) -> int:
     ]
 
     # 2. Speed at KITTI resolution on two cores.
-    speed_rig = SensorRig(scale=1.0)
-    speed_seq = ensure_sequence(data, "speed04", "04", 2, args.speed_frames, speed_rig)
-    _, limo_speed = limo_on(speed_seq, LimoConfig())
-    _, kiss_speed = run_kiss_icp(speed_seq)
-    lines += [
-        f"## Speed at KITTI resolution (1241x376), on cores {cores}",
-        "",
-        "| method | s/frame | goal |",
-        "|---|---|---|",
-        f"| limo_py | {limo_speed:.3f} | <= 0.2 (LIMO in C++) |",
-        f"| KISS-ICP | {kiss_speed:.3f} | |",
-        "",
-        f"limo_py / KISS-ICP time ratio: {limo_speed / kiss_speed:.1f}. Processing time only (files read outside "
-        f"the timer), {args.speed_frames} frames of preset 04; load average after it {load_average()}.",
-        "",
-    ]
-    print(lines[-5:-3], flush=True)
+    lines += speed_section(data, args.speed_frames, args.speed_repeats, cores)
+    print("\n".join(lines[-12:]), flush=True)
 
     # 3. Bundle adjustment solvers.
     lines += ["## Bundle adjustment solver: Schur-complement LM against scipy least_squares", ""]

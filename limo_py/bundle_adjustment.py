@@ -19,7 +19,7 @@ from scipy.sparse import csr_matrix
 from limo_py.config import LimoConfig
 from limo_py.landmarks import LandmarkSet
 from limo_py.motion import cauchy_loss
-from limo_py.se3 import pose_vector, rotation_matrices
+from limo_py.se3 import left_jacobians, pose_vector, rotation_matrices
 
 #: A free keyframe must keep at least this many observations after outlier rejection for the re-solve.
 MIN_OBSERVATIONS_PER_KEYFRAME = 8
@@ -44,6 +44,25 @@ class BundleResult:
     cost_after: float
 
 
+@dataclass(frozen=True)
+class _Normal:
+    """
+    The damping-independent parts of the Gauss-Newton normal equations (IRLS-weighted), in block form.
+
+    :param h_pp: (P, P) pose block, P = 6 x free poses, with the scale term
+    :param h_ll: (L, 3, 3) per-landmark blocks
+    :param e: (L, P, 3) pose-landmark coupling, per landmark (dense in the poses: the window has few)
+    :param g_p: (P,) pose gradient J^T W r
+    :param g_l: (L, 3) landmark gradient
+    """
+
+    h_pp: np.ndarray
+    h_ll: np.ndarray
+    e: np.ndarray
+    g_p: np.ndarray
+    g_l: np.ndarray
+
+
 class _Problem:
     """The residuals of eq. 2.7 over a parameter vector [free poses (6 each), landmarks (3 each)]."""
 
@@ -63,22 +82,32 @@ class _Problem:
         # The depth cost depth - m . X: m is the plane's scaled normal (distance to the plane along the ray) or the
         # camera's z axis (the depth at the tracked pixel, which moves with every bit of tracker drift).
         normals = landmarks.obs_plane_normals[keep][self.has_depth]
-        on_plane = np.all(np.isfinite(normals), axis=1, keepdims=True) & config.ba_depth_to_plane
+        on_plane = np.all(np.isfinite(normals), axis=1, keepdims=True) & config.ba.depth_to_plane
         self.depth_normal = np.where(on_plane, normals, np.array([0.0, 0.0, 1.0]))
         weights = landmarks.weights[self.lm]
         n_obs, n_depth = len(self.kf), int(self.has_depth.sum())
         # Scale term between the last two poses, with s its value before optimisation (eq. 2.6).
         self.scale_target = float(np.linalg.norm(_relative_translation(poses_cw[-2], poses_cw[-1])))
         self.scales = np.concatenate(
-            [np.full(2 * n_obs, config.ba_reprojection_cauchy_px), np.full(n_depth, config.ba_depth_cauchy_m), [1e6]]
+            [np.full(2 * n_obs, config.ba.reprojection_cauchy_px), np.full(n_depth, config.ba.depth_cauchy_m), [1e6]]
         )
         self.weights = np.concatenate(
             [
-                np.repeat(config.ba_reprojection_weight * weights, 2),
-                config.ba_depth_weight * weights[self.has_depth],
-                [config.ba_scale_weight],
+                np.repeat(config.ba.reprojection_weight * weights, 2),
+                config.ba.depth_weight * weights[self.has_depth],
+                [config.ba.scale_weight],
             ]
         )
+        self.loss = cauchy_loss(self.scales, self.weights)
+        self._rows_of_keyframe = [np.flatnonzero(self.kf == k) for k in range(self.n_free + 1)]
+        # The Jacobian's rows: u and v of each observation, then the depth rows; each depends on one keyframe and one
+        # landmark. These index arrays do not change while the problem is solved.
+        self._row_kf = np.concatenate([np.repeat(self.kf, 2), self.kf[self.has_depth]])
+        self._row_lm = np.concatenate([np.repeat(self.lm, 2), self.lm[self.has_depth]])
+        self._row_sets = [np.flatnonzero(self._row_kf == k) for k in range(self.n_free + 1)]
+        free = self._row_kf > 0
+        self._free_rows = np.flatnonzero(free)
+        self._coupling_slot = self._row_lm[free] * self.n_free + self._row_kf[free] - 1
 
     def pack(self, poses_cw: np.ndarray, positions: np.ndarray) -> np.ndarray:
         return np.concatenate([np.concatenate([pose_vector(p) for p in poses_cw[1:]]), positions.ravel()])
@@ -91,9 +120,16 @@ class _Problem:
         poses[1:, :3, 3] = vectors[:, 3:]
         return poses, x[6 * self.n_free :].reshape(-1, 3)
 
+    def _camera_points(self, poses: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:return: each observation's landmark rotated into its keyframe (O, 3), and in camera coordinates (O, 3)"""
+        rotated = np.empty((len(self.kf), 3))
+        for k, rows in enumerate(self._rows_of_keyframe):  # one matrix product per keyframe
+            rotated[rows] = positions[self.lm[rows]] @ poses[k, :3, :3].T
+        return rotated, rotated + poses[self.kf, :3, 3]
+
     def residuals(self, x: np.ndarray) -> np.ndarray:
         poses, positions = self.unpack(x)
-        camera = np.einsum("nij,nj->ni", poses[self.kf, :3, :3], positions[self.lm]) + poses[self.kf, :3, 3]
+        camera = self._camera_points(poses, positions)[1]
         z = np.maximum(camera[:, 2], 1e-2)
         projected = np.stack(
             [self.k[0, 0] * camera[:, 0] / z + self.k[0, 2], self.k[1, 1] * camera[:, 1] / z + self.k[1, 2]], axis=1
@@ -115,47 +151,47 @@ class _Problem:
         centres = -np.einsum("bkji,bkj->bki", poses[:, :, :3, :3], poses[:, :, :3, 3])
         return np.linalg.norm(centres[:, 1] - centres[:, 0], axis=1) - self.scale_target
 
-    def blocks(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def blocks(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
         """
         The Jacobian in block form: every row but the last (the scale term) depends on one pose and one landmark.
 
-        :return: per observation row its pose block (R, 6), landmark block (R, 3), free-pose index (-1 for the
-            fixed pose) and landmark index, then the scale row's gradient and its first column
+        :return: per row (u and v of each observation, then the depth rows) its pose block (R, 6) and landmark block
+            (R, 3), then the scale row's gradient and its first column
         """
         poses, positions = self.unpack(x)
-        rotvecs = x[: 6 * self.n_free].reshape(-1, 6)[:, :3]
-        rotation = poses[self.kf, :3, :3]
-        rotated = np.einsum("nij,nj->ni", rotation, positions[self.lm])
-        camera = rotated + poses[self.kf, :3, 3]
+        rotated, camera = self._camera_points(poses, positions)
         z = np.maximum(camera[:, 2], 1e-2)
-        fx, fy = self.k[0, 0], self.k[1, 1]
         n_obs = len(self.kf)
-        # d(u, v) / d(camera point), (O, 2, 3).
-        d_proj = np.zeros((n_obs, 2, 3))
-        d_proj[:, 0, 0] = fx / z
-        d_proj[:, 0, 2] = -fx * camera[:, 0] / z**2
-        d_proj[:, 1, 1] = fy / z
-        d_proj[:, 1, 2] = -fy * camera[:, 1] / z**2
-        # d(camera point) / d(rotation vector) = -[R X]x J_l(r); d / d(translation) = I; d / d(landmark) = R.
+        # d(u) / d(camera point) = (fx / z, 0, -fx x / z^2), d(v) / d(camera point) = (0, fy / z, -fy y / z^2).
+        q = np.zeros((n_obs, 2, 3))
+        q[:, 0, 0] = self.k[0, 0] / z
+        q[:, 0, 2] = -self.k[0, 0] * camera[:, 0] / z**2
+        q[:, 1, 1] = self.k[1, 1] / z
+        q[:, 1, 2] = -self.k[1, 1] * camera[:, 1] / z**2
+        # A row q of d(residual) / d(camera point), with the camera point R(r) X + t: d / dr = -q^T [R X]x J_l(r)
+        # = (R X x q)^T J_l(r), d / dt = q^T, d / dX = q^T R. The depth rows have q = -m.
+        normal = -self.depth_normal
+        rows_q = np.concatenate([q.reshape(-1, 3), normal])
+        rows_rotated = np.concatenate([np.repeat(rotated, 2, axis=0), rotated[self.has_depth]])
+        cross = np.cross(rows_rotated, rows_q)
         left = np.tile(np.eye(3), (self.n_free + 1, 1, 1))
-        left[1:] = _left_jacobians(rotvecs)
-        d_rot = -np.einsum("nij,njk->nik", _skews(rotated), left[self.kf])
-        d_pose = np.concatenate([d_rot, np.tile(np.eye(3), (n_obs, 1, 1))], axis=2)  # (O, 3, 6)
-        d_depth_pose = -np.einsum("ni,nij->nj", self.depth_normal, d_pose[self.has_depth])
-        d_depth_landmark = -np.einsum("ni,nij->nj", self.depth_normal, rotation[self.has_depth])
-        pose_block = np.concatenate([np.einsum("nij,njk->nik", d_proj, d_pose).reshape(-1, 6), d_depth_pose], axis=0)
-        landmark_block = np.concatenate([np.einsum("nij,njk->nik", d_proj, rotation).reshape(-1, 3), d_depth_landmark], axis=0)
-        row_pose = np.concatenate([np.repeat(self.kf - 1, 2), self.kf[self.has_depth] - 1])
-        row_landmark = np.concatenate([np.repeat(self.lm, 2), self.lm[self.has_depth]])
+        left[1:] = left_jacobians(x[: 6 * self.n_free].reshape(-1, 6)[:, :3])
+        pose_rows = np.empty((len(rows_q), 6))
+        landmark_rows = np.empty((len(rows_q), 3))
+        pose_rows[:, 3:] = rows_q
+        for k, rows in enumerate(self._row_sets):  # one matrix product per keyframe
+            pose_rows[rows, :3] = cross[rows] @ left[k]
+            landmark_rows[rows] = rows_q[rows] @ poses[k, :3, :3]
         first_col = 6 * max(self.n_free - 2, 0)
         segment = x[first_col : 6 * self.n_free]
         steps = np.eye(len(segment)) * 1e-6
         scale_gradient = (self._scale_residuals(segment + steps) - self._scale_residuals(segment - steps)) / 2e-6
-        return pose_block, landmark_block, row_pose, row_landmark, scale_gradient, first_col
+        return pose_rows, landmark_rows, scale_gradient, first_col
 
     def jacobian(self, x: np.ndarray) -> csr_matrix:
         """:return: the analytic Jacobian as a sparse matrix (for scipy's least_squares)"""
-        pose_block, landmark_block, row_pose, row_landmark, scale_gradient, first_col = self.blocks(x)
+        pose_block, landmark_block, scale_gradient, first_col = self.blocks(x)
+        row_pose, row_landmark = self._row_kf - 1, self._row_lm
         rows_n = len(row_pose)
         free = row_pose >= 0
         rows = [np.repeat(np.nonzero(free)[0], 6), np.repeat(np.arange(rows_n), 3), np.full(len(scale_gradient), rows_n)]
@@ -170,7 +206,72 @@ class _Problem:
 
     def robust_cost(self, x: np.ndarray) -> float:
         """:return: 0.5 * sum of the weighted Cauchy costs (scipy's cost convention)"""
-        return float(0.5 * np.sum(cauchy_loss(self.scales, self.weights)(self.residuals(x) ** 2)[0]))
+        return self._cost(self.residuals(x))
+
+    def _cost(self, residuals: np.ndarray) -> float:
+        return float(0.5 * np.sum(self.loss(residuals**2)[0]))
+
+    def normal_equations(self, x: np.ndarray, residuals: np.ndarray) -> _Normal:
+        """
+        The IRLS-weighted normal equations J^T W J, J^T W r in block form, summed per observation and then per
+        landmark and per pose (``np.bincount``: every observation couples one pose with one landmark).
+
+        :param x: the parameters
+        :param residuals: their residuals
+        :return: the blocks, which do not depend on the damping
+        """
+        pose_rows, landmark_rows, scale_gradient, first_col = self.blocks(x)
+        # IRLS weights rho'(r^2) of the Cauchy losses: the normal equations of the robust problem.
+        irls = self.loss(residuals**2)[1]
+        n_lm, n_pose = self.n_landmarks, 6 * self.n_free
+        w, wr = irls[:-1], irls[:-1] * residuals[:-1]
+        weighted_pose = pose_rows * w[:, None]
+        h_pp = np.zeros((n_pose, n_pose))
+        g_p = np.zeros(n_pose)
+        for k, rows in enumerate(self._row_sets[1:]):  # block diagonal: one matrix product per free keyframe
+            h_pp[6 * k : 6 * k + 6, 6 * k : 6 * k + 6] = weighted_pose[rows].T @ pose_rows[rows]
+            g_p[6 * k : 6 * k + 6] = pose_rows[rows].T @ wr[rows]
+        # Per landmark, its 3 x 3 block (the six distinct entries) and gradient, summed over its rows.
+        weighted_landmark = landmark_rows * w[:, None]
+        i, j = np.triu_indices(3)
+        upper = _segment_sums(self._row_lm, weighted_landmark[:, i] * landmark_rows[:, j], n_lm)
+        h_ll = np.empty((n_lm, 3, 3))
+        h_ll[:, i, j] = upper
+        h_ll[:, j, i] = upper
+        g_l = _segment_sums(self._row_lm, landmark_rows * wr[:, None], n_lm)
+        # The coupling of each (landmark, free keyframe) pair, summed over the pair's rows.
+        free = self._free_rows
+        products = (weighted_pose[free, :, None] * landmark_rows[free, None, :]).reshape(-1, 18)
+        e = _segment_sums(self._coupling_slot, products, n_lm * self.n_free).reshape(n_lm, self.n_free, 6, 3)
+        w_scale, r_scale = irls[-1], residuals[-1]
+        cols = slice(first_col, n_pose)
+        h_pp[cols, cols] += w_scale * np.outer(scale_gradient, scale_gradient)
+        g_p[cols] += w_scale * scale_gradient * r_scale
+        return _Normal(h_pp=h_pp, h_ll=h_ll, e=e.reshape(n_lm, n_pose, 3), g_p=g_p, g_l=g_l)
+
+    @staticmethod
+    def schur_step(normal: _Normal, damping: float) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Solve the Levenberg-Marquardt system (H + damping diag(H)) delta = -g by eliminating the landmarks: the
+        reduced system H_pp - sum_l E_l H_ll^-1 E_l^T is only 6 x (keyframes - 1) wide.
+
+        :param normal: the normal equations
+        :param damping: the LM damping (relative to the diagonal)
+        :return: the pose step (P,) and the landmark step (L, 3)
+        """
+        h_ll = normal.h_ll + damping * (np.einsum("nii->ni", normal.h_ll)[:, :, None] * np.eye(3) + 1e-9 * np.eye(3))
+        h_ll_inv = np.linalg.inv(h_ll)
+        e_hinv = np.matmul(normal.e, h_ll_inv)  # (L, P, 3)
+        reduced = normal.h_pp + damping * np.diag(np.diag(normal.h_pp) + 1e-9)
+        reduced -= np.tensordot(e_hinv, normal.e, axes=([0, 2], [0, 2]))
+        rhs = -normal.g_p + np.tensordot(e_hinv, normal.g_l, axes=([0, 2], [0, 1]))
+        try:
+            delta_p = np.linalg.solve(reduced, rhs)
+        except np.linalg.LinAlgError:
+            delta_p = np.linalg.lstsq(reduced, rhs, rcond=None)[0]
+        back = normal.g_l + np.tensordot(normal.e, delta_p, axes=([1], [0]))
+        delta_l = -np.matmul(h_ll_inv, back[:, :, None])[:, :, 0]
+        return delta_p, delta_l
 
     def solve(self, x0: np.ndarray, max_iterations: int, solver: str) -> tuple[np.ndarray, float]:
         """
@@ -184,7 +285,7 @@ class _Problem:
                 self.residuals,
                 x0,
                 jac=self.jacobian,
-                loss=cauchy_loss(self.scales, self.weights),
+                loss=self.loss,
                 method="trf",
                 x_scale="jac",
                 max_nfev=max_iterations,
@@ -196,83 +297,37 @@ class _Problem:
     def _schur_levenberg_marquardt(self, x: np.ndarray, max_iterations: int) -> tuple[np.ndarray, float]:
         """
         Levenberg-Marquardt on the iteratively reweighted (Cauchy) normal equations, eliminating the landmarks
-        with the Schur complement, as Ceres does for LIMO: the reduced system is only 6 x (keyframes - 1) wide.
+        with the Schur complement, as Ceres does for LIMO. The normal equations are built once per iteration; a
+        rejected step only redoes the elimination with more damping.
         """
-        n_pose, n_lm = 6 * self.n_free, self.n_landmarks
-        cost = self.robust_cost(x)
+        residuals = self.residuals(x)
+        cost = self._cost(residuals)
         damping = 1e-4
         for _ in range(max_iterations):
-            residuals = self.residuals(x)
-            pose_block, landmark_block, row_pose, row_landmark, scale_gradient, first_col = self.blocks(x)
-            # IRLS weights rho'(r^2) of the Cauchy losses: the normal equations of the robust problem.
-            irls = cauchy_loss(self.scales, self.weights)(residuals**2)[1]
-            w_obs, r_obs, w_scale, r_scale = irls[:-1], residuals[:-1], irls[-1], residuals[-1]
-            free = row_pose >= 0
-            fp = row_pose[free]
-            wp = pose_block[free] * w_obs[free, None]
-            h_pp = np.zeros((self.n_free, 6, 6))
-            np.add.at(h_pp, fp, np.einsum("ni,nj->nij", wp, pose_block[free]))
-            h_ll = np.zeros((n_lm, 3, 3))
-            np.add.at(h_ll, row_landmark, np.einsum("ni,nj->nij", landmark_block * w_obs[:, None], landmark_block))
-            g_p = np.zeros((self.n_free, 6))
-            np.add.at(g_p, fp, wp * r_obs[free, None])
-            g_l = np.zeros((n_lm, 3))
-            np.add.at(g_l, row_landmark, landmark_block * (w_obs * r_obs)[:, None])
-            # Pose-landmark coupling E (poses x landmarks x 6 x 3), dense: the window has few poses.
-            coupling = np.zeros((self.n_free, n_lm, 6, 3))
-            np.add.at(coupling, (fp, row_landmark[free]), np.einsum("ni,nj->nij", wp, landmark_block[free]))
-            hessian_pp = np.zeros((n_pose, n_pose))
-            for k in range(self.n_free):
-                hessian_pp[6 * k : 6 * k + 6, 6 * k : 6 * k + 6] = h_pp[k]
-            cols = slice(first_col, n_pose)
-            hessian_pp[cols, cols] += w_scale * np.outer(scale_gradient, scale_gradient)
-            gradient_p = g_p.ravel()
-            gradient_p[cols] += w_scale * scale_gradient * r_scale
-            e = coupling.transpose(0, 2, 1, 3).reshape(n_pose, n_lm, 3)
+            normal = self.normal_equations(x, residuals)
             while True:
-                h_ll_damped = h_ll + damping * (np.einsum("nii->ni", h_ll)[:, :, None] * np.eye(3) + 1e-9 * np.eye(3))
-                h_ll_inv = np.linalg.inv(h_ll_damped)
-                e_hinv = np.einsum("pli,lij->plj", e, h_ll_inv)
-                reduced = hessian_pp + damping * np.diag(np.diag(hessian_pp) + 1e-9)
-                reduced -= np.einsum("plj,qlj->pq", e_hinv, e)
-                rhs = -gradient_p + np.einsum("plj,lj->p", e_hinv, g_l)
-                try:
-                    delta_p = np.linalg.solve(reduced, rhs)
-                except np.linalg.LinAlgError:
-                    delta_p = np.linalg.lstsq(reduced, rhs, rcond=None)[0]
-                delta_l = np.einsum("lij,lj->li", h_ll_inv, -g_l - np.einsum("plj,p->lj", e, delta_p))
+                delta_p, delta_l = self.schur_step(normal, damping)
                 candidate = x + np.concatenate([delta_p, delta_l.ravel()])
-                new_cost = self.robust_cost(candidate)
+                candidate_residuals = self.residuals(candidate)
+                new_cost = self._cost(candidate_residuals)
                 if np.isfinite(new_cost) and new_cost < cost:
                     break
                 damping *= 4.0
                 if damping > 1e8:
                     return x, cost
             converged = cost - new_cost < 1e-7 * cost
-            x, cost = candidate, new_cost
+            x, cost, residuals = candidate, new_cost, candidate_residuals
             damping = max(damping / 3.0, 1e-7)
             if converged:
                 break
         return x, cost
 
 
-def _skews(v: np.ndarray) -> np.ndarray:
-    out = np.zeros((len(v), 3, 3))
-    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
-    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
-    return out
-
-
-def _left_jacobians(rotvecs: np.ndarray) -> np.ndarray:
-    """SO(3) left Jacobians J_l(r) = I + (1 - cos t) / t^2 [r]x + (t - sin t) / t^3 [r]x^2, so that
-    d(R(r) y) / dr = -[R(r) y]x J_l(r)."""
-    theta = np.linalg.norm(rotvecs, axis=1)
-    small = theta < 1e-6
-    t = np.where(small, 1.0, theta)
-    a = np.where(small, 0.5, (1.0 - np.cos(t)) / t**2)
-    b = np.where(small, 1.0 / 6.0, (t - np.sin(t)) / t**3)
-    k = _skews(rotvecs)
-    return np.eye(3) + a[:, None, None] * k + b[:, None, None] * (k @ k)
+def _segment_sums(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """:return: (n, m) the sums of the rows of ``values`` (R, m) by ``index`` (R,), with one ``np.bincount``"""
+    m = values.shape[1]
+    flat = (index[:, None] * m + np.arange(m)).ravel()
+    return np.bincount(flat, weights=values.ravel(), minlength=n * m).reshape(n, m)
 
 
 def _relative_translation(pose_a_cw: np.ndarray, pose_b_cw: np.ndarray) -> np.ndarray:
@@ -315,12 +370,12 @@ def bundle_adjust(poses_cw: np.ndarray, landmarks: LandmarkSet, camera_matrix: n
     problem = _Problem(poses_cw, landmarks, camera_matrix, config, all_obs)
     x0 = problem.pack(poses_cw, landmarks.positions)
     cost_before = problem.robust_cost(x0)
-    first_x, first_cost = problem.solve(x0, config.ba_max_iterations, config.ba_solver)
+    first_x, first_cost = problem.solve(x0, config.ba.max_iterations, config.ba.solver)
     poses, positions = problem.unpack(first_x)
 
     errors = reprojection_errors(poses, positions, landmarks, camera_matrix)
     threshold = (
-        np.quantile(errors[np.isfinite(errors)], config.outlier_rejection_quantile) if np.isfinite(errors).any() else np.inf
+        np.quantile(errors[np.isfinite(errors)], config.ba.outlier_rejection_quantile) if np.isfinite(errors).any() else np.inf
     )
     inliers = errors <= threshold
     per_keyframe = np.bincount(landmarks.obs_keyframe[inliers], minlength=len(poses_cw))
@@ -335,7 +390,7 @@ def bundle_adjust(poses_cw: np.ndarray, landmarks: LandmarkSet, camera_matrix: n
             cost_after=first_cost,
         )
     second_problem = _Problem(poses_cw, landmarks, camera_matrix, config, inliers)
-    second_x, second_cost = second_problem.solve(first_x, config.ba_max_iterations, config.ba_solver)
+    second_x, second_cost = second_problem.solve(first_x, config.ba.max_iterations, config.ba.solver)
     poses, positions = second_problem.unpack(second_x)
     return BundleResult(
         poses_cw=poses,

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import ast
 import sys
 from pathlib import Path
 
-from limo_py.config import LimoConfig
+from limo_py.config import LimoConfig, parse_overrides
 from limo_py.kitti import KittiFormatError, KittiSequence, read_poses, write_poses
 from limo_py.metrics import KITTI_LENGTHS, ape_rmse, kitti_errors
 
@@ -15,23 +14,6 @@ from limo_py.metrics import KITTI_LENGTHS, ape_rmse, kitti_errors
 def _fail(prog: str, message: str) -> None:
     print(f"{prog}: error: {message}", file=sys.stderr)
     raise SystemExit(2)
-
-
-def parse_overrides(items: list[str]) -> dict[str, object]:
-    """
-    :param items: ``NAME=VALUE`` strings (VALUE as a Python literal, e.g. ``0.9``, ``400``, ``False``)
-    :return: the overrides by name
-    """
-    overrides: dict[str, object] = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"--set {item!r} must look like NAME=VALUE, e.g. --set vegetation_weight=0.5")
-        try:
-            overrides[name.strip()] = ast.literal_eval(value.strip())
-        except (ValueError, SyntaxError):
-            raise ValueError(f"--set {item!r}: {value!r} is not a number, boolean or tuple") from None
-    return overrides
 
 
 def run_main(argv: list[str] | None = None) -> int:
@@ -50,11 +32,18 @@ def run_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-frames", type=int, help="process only the first frames")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
+    if args.max_frames is not None and args.max_frames < 1:
+        _fail(parser.prog, f"--max-frames {args.max_frames} must be >= 1 (leave it out to process every frame)")
+    if Path(args.out).is_dir():
+        _fail(parser.prog, f"--out {args.out} is a folder; name the poses file to write, e.g. {Path(args.out) / 'NN.txt'}")
     try:
         config = LimoConfig().replace(**parse_overrides(args.set))
-        sequence = KittiSequence(args.sequence, label_dir=args.labels)
+        sequence = KittiSequence(args.sequence, label_dir=args.labels, poses_optional=True)
     except (KittiFormatError, ValueError, TypeError) as error:
         _fail(parser.prog, str(error))
+    if sequence.poses_warning is not None:
+        # The odometry does not need the ground truth: say why it is left out, and go on.
+        print(f"{parser.prog}: warning: {sequence.poses_warning}; going on without ground truth", file=sys.stderr)
     try:
         poses, stats = run_sequence(sequence, config, max_frames=args.max_frames, progress=not args.no_progress)
     except KittiFormatError as error:
@@ -62,7 +51,10 @@ def run_main(argv: list[str] | None = None) -> int:
     except TrackingLostError as error:
         print(f"{parser.prog}: tracking lost: {error}", file=sys.stderr)
         return 1
-    write_poses(args.out, poses)
+    try:
+        write_poses(args.out, poses)
+    except OSError as error:
+        _fail(parser.prog, f"cannot write --out {args.out}: {error.strerror or error}")
     summary = f"{len(poses)} poses -> {args.out}; {stats.seconds_per_frame:.3f} s/frame, {len(stats.keyframes)} keyframes"
     if sequence.poses is not None:
         summary += f", APE RMSE {ape_rmse(sequence.poses[: len(poses)], poses):.3f} m"
@@ -107,11 +99,22 @@ def eval_main(argv: list[str] | None = None) -> int:
 def synth_main(argv: list[str] | None = None) -> int:
     """``limo-synth DATASET --preset 04 --frames 100``: write a synthetic sequence in the KITTI layout."""
     from limo_py.synth import PRESETS, SensorRig, write_sequence
+    from limo_py.synth.difficulty import parse_knobs
 
     parser = argparse.ArgumentParser(prog="limo-synth", description="Render a synthetic KITTI odometry sequence.")
     parser.add_argument("dataset", help="dataset root; writes DATASET/sequences/NN and DATASET/poses/NN.txt")
     parser.add_argument(
-        "--preset", default="04", choices=sorted(PRESETS), help="00 urban loop, 01 highway, 04 straight street"
+        "--preset",
+        default="04",
+        choices=sorted(PRESETS),
+        help="clean: 00 urban loop, 01 highway, 04 straight street; hard (every difficulty knob on): 00h, 01h, 04h, 05h",
+    )
+    parser.add_argument(
+        "--knob",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="change a difficulty knob of the preset, e.g. lidar_dropout=0.1 or shadows=False (repeatable)",
     )
     parser.add_argument("--frames", type=int, default=100, help="number of frames at 10 Hz")
     parser.add_argument("--seed", type=int, default=0, help="random seed (same seed, same files)")
@@ -123,6 +126,7 @@ def synth_main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         rig = SensorRig(scale=args.scale, azimuth_samples=args.azimuth_samples)
+        knobs = parse_knobs(args.knob)
         seq_dir = write_sequence(
             args.dataset,
             preset=args.preset,
@@ -132,6 +136,7 @@ def synth_main(argv: list[str] | None = None) -> int:
             rig=rig,
             stereo=args.stereo,
             progress=not args.no_progress,
+            knobs=knobs,
         )
     except ValueError as error:
         _fail(parser.prog, str(error))

@@ -172,8 +172,8 @@ def estimate_depths(
 
     # Points in the box around each feature: (N, B) indices into lidar.points.
     ox, oy = np.meshgrid(
-        np.arange(config.depth_box_width_px) - config.depth_box_width_px // 2,
-        np.arange(config.depth_box_height_px) - config.depth_box_height_px // 2,
+        np.arange(config.depth.box_width_px) - config.depth.box_width_px // 2,
+        np.arange(config.depth.box_height_px) - config.depth.box_height_px // 2,
     )
     centre = np.round(features).astype(np.int64)
     xs = np.clip(centre[:, 0:1] + ox.ravel(), 0, width - 1)
@@ -190,19 +190,19 @@ def estimate_depths(
         ground_in_box = present & lidar.ground[safe]
         ground_count = ground_in_box.sum(axis=1)
         ground_fraction = np.where(count > 0, ground_count / np.maximum(count, 1), 0.0)
-        is_ground = ground_fraction >= config.ground_min_inlier_fraction
+        is_ground = ground_fraction >= config.ground.min_inlier_fraction
         if feature_labels is not None:
-            is_ground |= np.isin(feature_labels, config.ground_labels)
+            is_ground |= np.isin(feature_labels, config.semantics.ground_labels)
         height = np.zeros(n)
-        if config.ground_local_height:
-            shifted = is_ground & (ground_count >= config.min_foreground_points)
+        if config.ground.local_height:
+            shifted = is_ground & (ground_count >= config.depth.min_foreground_points)
             height[shifted] = _median_height(ground_plane, points[shifted], ground_in_box[shifted])
         ground_depth = ground_plane.ray_depth(rays, height)
-        ok = is_ground & (ground_depth >= config.min_depth_m) & (ground_depth <= config.ground_max_depth_m)
+        ok = is_ground & (ground_depth >= config.depth.min_depth_m) & (ground_depth <= config.ground.max_depth_m)
         depth[ok] = ground_depth[ok]
         plane_normal[ok] = ground_plane.normal / (rays[ok] @ ground_plane.normal)[:, None]
         on_ground = is_ground
-    local = ~on_ground & (count >= config.min_foreground_points)
+    local = ~on_ground & (count >= config.depth.min_foreground_points)
     if not local.any():
         return FeatureDepths(depth=depth, on_ground=on_ground, plane_normal=plane_normal)
 
@@ -211,19 +211,19 @@ def estimate_depths(
     # Foreground segmentation: histogram of depths relative to the nearest point; the foreground is the first
     # pair of adjacent bins holding enough points for a plane.
     nearest = z_local.min(axis=1, keepdims=True)
-    bins = np.floor((z_local - nearest) / config.depth_histogram_bin_m)
+    bins = np.floor((z_local - nearest) / config.depth.histogram_bin_m)
     bins = np.where(np.isfinite(bins), np.minimum(bins, _HISTOGRAM_BINS - 1), _HISTOGRAM_BINS - 1).astype(np.int64)
     counts = np.zeros((len(rows), _HISTOGRAM_BINS), dtype=np.int64)
     finite = np.isfinite(z_local)
     np.add.at(counts, (np.repeat(np.arange(len(rows)), z_local.shape[1])[finite.ravel()], bins[finite]), 1)
     pairs = counts[:, :-1] + counts[:, 1:]
-    enough = pairs >= config.min_foreground_points
-    has_foreground = enough.any(axis=1)
+    enough = pairs >= config.depth.min_foreground_points
+    has_foreground = np.asarray(enough.any(axis=1))
     first = np.argmax(enough, axis=1)
     foreground = finite & ((bins == first[:, None]) | (bins == first[:, None] + 1)) & has_foreground[:, None]
 
     # Up to K foreground points, nearest first.
-    k = config.max_foreground_points
+    k = config.depth.max_foreground_points
     order = np.argsort(np.where(foreground, z_local, np.inf), axis=1)[:, :k]
     chosen = np.take_along_axis(points_local, order[:, :, None], axis=1)
     chosen_valid = np.take_along_axis(foreground, order, axis=1)
@@ -254,18 +254,18 @@ def estimate_depths(
         cos_angle = np.abs(normal_dot_ray) / (np.linalg.norm(normal, axis=1) * np.linalg.norm(ray, axis=1))
     fg_min = np.min(np.where(foreground, z_local, np.inf), axis=1)
     fg_max = np.max(np.where(foreground, z_local, -np.inf), axis=1)
-    margin = config.depth_histogram_bin_m
-    surrounded = True
-    if config.depth_surrounded_by_foreground:
+    margin = config.depth.histogram_bin_m
+    surrounded: np.ndarray | bool = True
+    if config.depth.surrounded_by_foreground:
         surrounded = _surrounded(features[rows], points_local, foreground, camera_matrix)
     accept = (
         has_foreground
         & surrounded
         & (area[pick, best] > 0)
-        & (image_area >= config.min_triangle_area_px2)
-        & (cos_angle >= np.cos(np.radians(config.max_ray_plane_angle_deg)))
-        & (plane_depth >= np.maximum(config.min_depth_m, fg_min - margin))
-        & (plane_depth <= np.minimum(config.max_depth_m, fg_max + margin))
+        & (image_area >= config.depth.min_triangle_area_px2)
+        & (cos_angle >= np.cos(np.radians(config.depth.max_ray_plane_angle_deg)))
+        & (plane_depth >= np.maximum(config.depth.min_depth_m, fg_min - margin))
+        & (plane_depth <= np.minimum(config.depth.max_depth_m, fg_max + margin))
     )
     depth[rows[accept]] = plane_depth[accept]
     plane_normal[rows[accept]] = normal[accept] / normal_dot_ray[accept, None]

@@ -7,6 +7,7 @@ flow-based outlier rejection against the neighbours' flow, and rejection of feat
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -104,9 +105,9 @@ class FeatureTracker:
         self._ids = np.zeros(0, dtype=np.int64)
         self._points = np.zeros((0, 2), dtype=np.float32)
         self._next_id = 0
-        self._lk = dict(
-            winSize=(config.klt_window_px, config.klt_window_px),
-            maxLevel=config.klt_pyramid_levels,
+        self._lk: dict[str, Any] = dict(
+            winSize=(config.tracking.klt_window_px, config.tracking.klt_window_px),
+            maxLevel=config.tracking.klt_pyramid_levels,
             criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03),
         )
 
@@ -120,15 +121,15 @@ class FeatureTracker:
             order of the previous :class:`TrackedFeatures`), the KLT's starting guess; None starts at zero flow
         :return: the features of the new frame
         """
-        c = self.config
+        t, s = self.config.tracking, self.config.semantics
         ids = np.zeros(0, dtype=np.int64)
         points = np.zeros((0, 2), dtype=np.float32)
         previous = np.zeros((0, 2), dtype=np.float32)
         if self._previous_image is not None and len(self._points):
             # Start from the motion prior's prediction (zero flow without one): at highway speed the flow near the
             # car exceeds what the pyramid finds from zero, and a tracker started at zero locks onto a wrong match.
-            predicts = predicted is not None and len(predicted) == len(self._points) and np.all(np.isfinite(predicted))
-            guess = predicted.astype(np.float32) if predicts else self._points.copy()
+            predicts = predicted is not None and len(predicted) == len(self._points) and bool(np.all(np.isfinite(predicted)))
+            guess = predicted.astype(np.float32) if predicted is not None and predicts else self._points.copy()
             forward, status, _ = cv2.calcOpticalFlowPyrLK(
                 self._previous_image,
                 image,
@@ -148,14 +149,14 @@ class FeatureTracker:
             height, width = image.shape
             inside = (forward[:, 0] >= 0) & (forward[:, 0] <= width - 1) & (forward[:, 1] >= 0) & (forward[:, 1] <= height - 1)
             round_trip = np.linalg.norm(backward - self._points, axis=1)
-            good = (status[:, 0] == 1) & (status_back[:, 0] == 1) & inside & (round_trip < c.max_forward_backward_px)
+            good = (status[:, 0] == 1) & (status_back[:, 0] == 1) & inside & (round_trip < t.max_forward_backward_px)
             ids, points, previous = self._ids[good], forward[good], self._points[good]
             outliers = flow_outliers(
                 previous,
                 points,
-                neighbours=c.flow_neighbours,
-                threshold_px=c.flow_outlier_px,
-                max_angle_deg=c.flow_outlier_angle_deg,
+                neighbours=t.flow_neighbours,
+                threshold_px=t.flow_outlier_px,
+                max_angle_deg=t.flow_outlier_angle_deg,
             )
             ids, points, previous = ids[~outliers], points[~outliers], previous[~outliers]
             points = self._relocalise(image, points)
@@ -167,7 +168,7 @@ class FeatureTracker:
         points = np.concatenate([points, new_points]).astype(np.float32)
         feature_labels = np.full(len(points), -1, dtype=np.int64)
         if label_image is not None and len(points):
-            keep = dynamic_fraction(label_image, points, c.dynamic_labels, c.semantic_window_px) <= c.dynamic_fraction
+            keep = dynamic_fraction(label_image, points, s.dynamic_labels, s.dynamic_window_px) <= s.dynamic_fraction
             ids, points, previous = ids[keep], points[keep], previous[keep]
             x = np.clip(np.round(points[:, 0]).astype(int), 0, image.shape[1] - 1)
             y = np.clip(np.round(points[:, 1]).astype(int), 0, image.shape[0] - 1)
@@ -181,28 +182,28 @@ class FeatureTracker:
         """Move each tracked point onto the corner's sub-pixel position in the new image. KLT only adds up
         frame-to-frame shifts, so its error accumulates along a track (viso2 re-detects its corners every frame);
         a refinement that moves further than ``klt_subpixel_max_shift_px`` jumped to another corner and is ignored."""
-        c = self.config
-        if c.klt_subpixel_window_px == 0 or not len(points):
+        t = self.config.tracking
+        if t.klt_subpixel_window_px == 0 or not len(points):
             return points
-        window = (c.klt_subpixel_window_px, c.klt_subpixel_window_px)
+        window = (t.klt_subpixel_window_px, t.klt_subpixel_window_px)
         refined = cv2.cornerSubPix(image, points.reshape(-1, 1, 2).copy(), window, (-1, -1), SUBPIXEL_CRITERIA)
         refined = refined.reshape(-1, 2)
-        close = np.linalg.norm(refined - points, axis=1) < c.klt_subpixel_max_shift_px
+        close = np.linalg.norm(refined - points, axis=1) < t.klt_subpixel_max_shift_px
         return np.where(close[:, None], refined, points).astype(np.float32)
 
     def _detect(self, image: np.ndarray, existing: np.ndarray) -> np.ndarray:
-        c = self.config
-        wanted = c.max_features - len(existing)
-        if wanted < c.max_features // 10:  # top up only when a tenth of the budget is free
+        t = self.config.tracking
+        wanted = t.max_features - len(existing)
+        if wanted < t.max_features // 10:  # top up only when a tenth of the budget is free
             return np.zeros((0, 2), np.float32)
         mask = np.full(image.shape, 255, np.uint8)
         for x, y in np.round(existing).astype(int):
-            cv2.circle(mask, (int(x), int(y)), c.feature_min_distance_px, 0, -1)
+            cv2.circle(mask, (int(x), int(y)), t.feature_min_distance_px, 0, -1)
         corners = cv2.goodFeaturesToTrack(
             image,
             maxCorners=wanted,
-            qualityLevel=c.feature_quality,
-            minDistance=c.feature_min_distance_px,
+            qualityLevel=t.feature_quality,
+            minDistance=t.feature_min_distance_px,
             mask=mask,
             blockSize=5,
         )

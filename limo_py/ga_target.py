@@ -6,15 +6,14 @@ ga_tune; ga_tune finds it through the ``ga_tune.targets`` entry point.
 
 from __future__ import annotations
 
-import dataclasses
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from ga_tune.space import FloatGene, IntGene, SearchSpace
 from ga_tune.targets.base import TargetSpec, require_known_genes
-from limo_py.cli import parse_overrides
-from limo_py.config import LimoConfig
+from limo_py.config import LimoConfig, parse_overrides
 from limo_py.metrics import KITTI_LENGTHS, trajectory_distances
 
 METRICS = ("kitti", "ape")
@@ -33,19 +32,19 @@ def default_space(**_options: Any) -> SearchSpace:
     )
 
 
-def config_from_params(params: dict[str, float | int], base: LimoConfig | None = None) -> LimoConfig:
+def config_from_params(params: Mapping[str, float | int], base: LimoConfig | None = None) -> LimoConfig:
     """
     :param params: decoded genes, named after :class:`~limo_py.config.LimoConfig` parameters
     :param base: the configuration the genes change (defaults to ``LimoConfig()``)
     :return: the configuration to evaluate
     """
     base = base or LimoConfig()
-    types = {f.name: type(getattr(base, f.name)) for f in dataclasses.fields(base)}
-    unknown = sorted(set(params) - set(types))
-    if unknown:
-        raise ValueError(f"genes {unknown} are not LimoConfig parameters; name genes after LimoConfig fields")
+    try:
+        kinds = {name: type(base.get(name)) for name in params}
+    except ValueError as error:
+        raise ValueError(f"genes must be LimoConfig parameters: {error}") from None
     # Integer parameters (landmark counts) may arrive as floats from a YAML space: round them.
-    return base.replace(**{name: int(round(v)) if types[name] is int else float(v) for name, v in params.items()})
+    return base.replace(**{name: int(round(v)) if kinds[name] is int else float(v) for name, v in params.items()})
 
 
 class LimoFitness:
@@ -75,6 +74,8 @@ class LimoFitness:
             raise ValueError(f"{metric=} must be one of {METRICS}")
         if not sequences:
             raise ValueError("give at least one sequence to tune on (--sequences)")
+        if max_frames is not None and max_frames < 1:
+            raise ValueError(f"--max-frames {max_frames} must be >= 1 (leave it out to use every frame)")
         self.sequences = [str(s) for s in sequences]
         self.metric = metric
         self.lengths = tuple(float(x) for x in lengths)
@@ -101,25 +102,31 @@ class LimoFitness:
                     "more frames, or --metric ape"
                 )
 
-    def __call__(self, params: dict[str, float | int], seed: int) -> tuple[float, dict[str, Any]]:
-        from limo_py.kitti import KittiSequence, resolve_sequence_dir
+    def __call__(self, params: Mapping[str, float | int], seed: int) -> tuple[float, dict[str, Any]]:
+        from limo_py.kitti import KittiFormatError, KittiSequence, resolve_sequence_dir
         from limo_py.metrics import ape_rmse, kitti_errors
         from limo_py.pipeline import run_sequence
 
         config = config_from_params(dict(params), self.base.replace(seed=int(seed)))
-        errors, metrics = [], {}
+        errors: list[float] = []
+        metrics: dict[str, Any] = {}
         for path in self.sequences:
             sequence = KittiSequence(resolve_sequence_dir(path))  # its ground truth was checked by __init__
             poses, stats = run_sequence(sequence, config, max_frames=self.max_frames, progress=False)
-            truth = sequence.poses[: len(poses)]
+            truth = sequence.poses
+            if truth is None:  # checked by __init__; the files changed since
+                raise KittiFormatError(f"{path}: the ground-truth poses are gone")
+            truth = truth[: len(poses)]
             ape = ape_rmse(truth, poses)
+            t_err: float | None
+            r_err: float | None
             try:
                 t_err, r_err = kitti_errors([(truth, poses)], lengths=self.lengths)
             except ValueError:
                 if self.metric == "kitti":
                     raise
                 t_err = r_err = None  # the APE fitness does not need segments; the path is shorter than them
-            errors.append(t_err if self.metric == "kitti" else ape)
+            errors.append(ape if t_err is None or self.metric == "ape" else t_err)
             metrics[sequence.name] = {"t_err_percent": t_err, "r_err_deg_per_100m": r_err, "ape_rmse_m": ape}
             metrics[sequence.name]["seconds_per_frame"] = stats.seconds_per_frame
         mean_error = float(np.mean(errors))
@@ -166,7 +173,7 @@ def _make(
         metric=metric,
         lengths=tuple(lengths),
         max_frames=max_frames,
-        overrides=parse_overrides(list(limo_set)),
+        overrides=parse_overrides(list(limo_set), option="--limo-set"),
     )
 
 
@@ -176,6 +183,6 @@ TARGET = TargetSpec(
     make=_make,
     add_arguments=_add_arguments,
     default_space=default_space,
-    check_space=lambda space, **options: require_known_genes(space, [f.name for f in dataclasses.fields(LimoConfig)], "limo"),
+    check_space=lambda space, **options: require_known_genes(space, LimoConfig.parameter_names(short=True), "limo"),
     preload=("cv2", "scipy.optimize", "limo_py.pipeline"),
 )

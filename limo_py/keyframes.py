@@ -50,14 +50,14 @@ class KeyframeSelector:
         :param motion_since_keyframe: 4x4 relative pose between the last keyframe and this frame
         :return: whether this frame becomes a keyframe (the selector then counts time from it)
         """
-        c = self.config
+        c = self.config.keyframes
         if self._last_time is None:
             self._last_time = time_s
             return True
-        if np.linalg.norm(motion_since_keyframe[:3, 3]) < c.keyframe_min_translation_m:
+        if np.linalg.norm(motion_since_keyframe[:3, 3]) < c.min_translation_m:
             return False  # the car does not move: nothing new to optimise
-        due = time_s - self._last_time >= c.keyframe_interval_s - 1e-6
-        if due or rotation_angle_deg(motion_since_keyframe) > c.keyframe_max_rotation_deg:
+        due = time_s - self._last_time >= c.interval_s - 1e-6
+        if due or rotation_angle_deg(motion_since_keyframe) > c.max_rotation_deg:
             self._last_time = time_s
             return True
         return False

@@ -81,10 +81,10 @@ def read_calibration(path: str | os.PathLike) -> Calibration:
             numbers = np.array([float(v) for v in values.split()], dtype=np.float64)
         except ValueError:
             raise KittiFormatError(f"{path}:{number}: {key.strip()} holds a value that is not a number") from None
-        if numbers.size != 12 or not np.all(np.isfinite(numbers)):
-            raise KittiFormatError(
-                f"{path}:{number}: {key.strip()} needs 12 finite numbers (a 3x4 matrix), got {numbers.size}"
-            )
+        if numbers.size != 12:
+            raise KittiFormatError(f"{path}:{number}: {key.strip()} needs 12 numbers (a 3x4 matrix), got {numbers.size}")
+        if not np.all(np.isfinite(numbers)):
+            raise KittiFormatError(f"{path}:{number}: {key.strip()} holds NaN or infinite values; every number must be finite")
         matrices[key.strip()] = numbers.reshape(3, 4)
     for required in ("P0", "Tr"):
         if required not in matrices:
@@ -117,7 +117,7 @@ def read_poses(path: str | os.PathLike) -> np.ndarray:
 
     :param path: the file
     :return: an (N, 4, 4) array of poses
-    :raises KittiFormatError: when the file is missing, empty or a line has not 12 numbers
+    :raises KittiFormatError: when the file is missing or empty, or a line has not 12 finite numbers
     """
     path = Path(path)
     if not path.is_file():
@@ -130,8 +130,10 @@ def read_poses(path: str | os.PathLike) -> np.ndarray:
             values = [float(v) for v in line.split()]
         except ValueError:
             raise KittiFormatError(f"{path}:{number}: a value is not a number") from None
-        if len(values) != 12 or not np.all(np.isfinite(values)):
-            raise KittiFormatError(f"{path}:{number}: expected 12 finite numbers per pose, got {len(values)}")
+        if len(values) != 12:
+            raise KittiFormatError(f"{path}:{number}: expected 12 numbers per pose (a 3x4 matrix), got {len(values)}")
+        if not np.all(np.isfinite(values)):
+            raise KittiFormatError(f"{path}:{number}: the pose holds NaN or infinite values; every number must be finite")
         rows.append(values)
     if not rows:
         raise KittiFormatError(f"{path}: the poses file is empty")
@@ -166,6 +168,9 @@ class KittiSequence:
     :param sequence_dir: the ``sequences/NN`` folder
     :param poses_path: the ground-truth poses file; by default ``../../poses/NN.txt`` when it exists
     :param label_dir: the per-pixel label folder; by default ``labels_0`` inside the sequence when it exists
+    :param poses_optional: a poses file that is malformed or does not have one pose per frame is left out (``poses``
+        is None) and the problem kept in ``poses_warning``, instead of raising: for a user who does not need the
+        ground truth, such as ``limo-run``
     """
 
     def __init__(
@@ -174,6 +179,7 @@ class KittiSequence:
         *,
         poses_path: str | os.PathLike | None = None,
         label_dir: str | os.PathLike | None = None,
+        poses_optional: bool = False,
     ) -> None:
         self.sequence_dir = Path(sequence_dir)
         if not self.sequence_dir.is_dir():
@@ -191,13 +197,20 @@ class KittiSequence:
         default_poses = self.sequence_dir.parent.parent / "poses" / f"{self.name}.txt"
         self.poses_path = Path(poses_path) if poses_path is not None else (default_poses if default_poses.is_file() else None)
         self._poses: np.ndarray | None = None
+        #: why the poses file was left out (with ``poses_optional``), or None
+        self.poses_warning: str | None = None
         if self.poses_path is not None:
-            self._poses = read_poses(self.poses_path)
-            if len(self._poses) != n:
-                raise KittiFormatError(
-                    f"{self.poses_path}: {len(self._poses)} poses but {n} frames in {self.sequence_dir / 'times.txt'}; "
-                    "the poses file needs one line per frame"
-                )
+            try:
+                self._poses = read_poses(self.poses_path)
+                if len(self._poses) != n:
+                    raise KittiFormatError(
+                        f"{self.poses_path}: {len(self._poses)} poses but {n} frames in {self.sequence_dir / 'times.txt'}; "
+                        "the poses file needs one line per frame"
+                    )
+            except KittiFormatError as error:
+                if not poses_optional:
+                    raise
+                self._poses, self.poses_warning = None, str(error)
         first = self.read_image(0)
         self.image_size = (first.shape[1], first.shape[0])
 

@@ -1,7 +1,12 @@
 """
-Landmark selection for the bundle adjustment (dissertation 2.1.4): landmarks seen in enough keyframes of the
-window are initialised (from lidar depth or by triangulation), sorted into near, middle and far bins by depth,
-and each bin keeps at most its maximum count, longest tracks first. Landmarks on vegetation get weight mu.
+Landmark selection for the bundle adjustment (dissertation section 2.1.4): landmarks seen in enough keyframes of the
+window are initialised (from lidar depth or by triangulation), sorted into near, middle and far bins by depth, and
+each bin keeps at most its maximum count. Which ones a full bin keeps follows LIMO's code
+(``keyframe_bundle_adjustment/src/landmark_selection_scheme_voxel.cpp``, the scheme its ``mono_lidar`` node runs): the
+near bin those with the largest image flow over the window (``chooseNearLmIds``: the widest observation angle, best
+for the translation), the middle bin a random choice (``chooseMiddleLmIds``), the far bin the longest tracks
+(``chooseFarLmIds``). ``landmarks.selection="longest"`` keeps the longest tracks in every bin. Landmarks on
+vegetation get weight mu.
 """
 
 from __future__ import annotations
@@ -80,19 +85,36 @@ def _triangulate(
     return points, valid
 
 
+def _image_flow(inverse: np.ndarray, points: np.ndarray, n: int) -> np.ndarray:
+    """
+    :param inverse: (O,) landmark index of each observation, the observations in keyframe order
+    :param points: (O, 2) observed pixels
+    :param n: number of landmarks
+    :return: (n,) each landmark's image flow over the window: the summed pixel distances between its consecutive
+        observations (LIMO's ``calcFlow`` without averaging)
+    """
+    order = np.argsort(inverse, kind="stable")  # per landmark, its observations stay in keyframe order
+    landmark, steps = inverse[order], np.linalg.norm(np.diff(points[order], axis=0), axis=1)
+    same = landmark[1:] == landmark[:-1]
+    return np.bincount(landmark[1:][same], weights=steps[same], minlength=n)
+
+
 def select_landmarks(
     keyframes: list[Keyframe],
     poses_cw: np.ndarray,
     camera_matrix: np.ndarray,
     config: LimoConfig,
     known_positions: dict[int, np.ndarray],
+    rng: np.random.Generator | None = None,
 ) -> LandmarkSet:
     """
     :param keyframes: the window's keyframes, oldest first
     :param poses_cw: (K, 4, 4) their world-to-camera poses
     :param camera_matrix: 3x3 intrinsics
-    :param config: bin limits, maximum counts, minimum observations and vegetation weight
+    :param config: bin limits, maximum counts, selection rule, minimum observations and vegetation weight
     :param known_positions: landmark positions from the previous adjustment, by track id (warm start)
+    :param rng: the random choice of the middle bin (``landmarks.selection="limo"``); by default seeded with
+        ``config.seed``
     :return: the selected landmarks and their observations
     """
     k_inv = np.linalg.inv(camera_matrix)
@@ -114,7 +136,7 @@ def select_landmarks(
         obs_depths=np.zeros(0),
         obs_plane_normals=np.zeros((0, 3)),
     )
-    candidate = counts >= config.min_landmark_observations
+    candidate = counts >= config.landmarks.min_observations
     if not candidate.any():
         return empty
 
@@ -147,21 +169,25 @@ def select_landmarks(
     newest = poses_cw[-1]
     depth_now = positions @ newest[2, :3] + newest[2, 3]
     usable &= depth_now > 0
-    bins = np.where(depth_now < config.near_depth_m, 0, np.where(depth_now < config.middle_depth_m, 1, 2))
-    limits = (config.max_landmarks_near, config.max_landmarks_middle, config.max_landmarks_far)
+    bins = np.where(depth_now < config.landmarks.near_depth_m, 0, np.where(depth_now < config.landmarks.middle_depth_m, 1, 2))
+    limits = (config.landmarks.max_landmarks_near, config.landmarks.max_landmarks_middle, config.landmarks.max_landmarks_far)
+    # Ties are broken by track id (older tracks first), so that the choice is deterministic.
+    longest_first = np.lexsort((ids, -counts))
+    if config.landmarks.selection == "limo":
+        rng = np.random.default_rng(config.seed) if rng is None else rng
+        orders = (np.lexsort((ids, -_image_flow(inverse, obs_pt, n))), rng.permutation(n), longest_first)
+    else:
+        orders = (longest_first,) * 3
     keep = np.zeros(n, dtype=bool)
-    for b, limit in enumerate(limits):
-        members = np.nonzero(usable & (bins == b))[0]
-        # Longest tracks first; ties broken by track id (older tracks first) for determinism.
-        order = members[np.lexsort((ids[members], -counts[members]))]
-        keep[order[:limit]] = True
+    for bin_index, (limit, order) in enumerate(zip(limits, orders)):
+        members = order[(usable & (bins == bin_index))[order]]
+        keep[members[:limit]] = True
     if not keep.any():
         return empty
 
-    vegetation = np.zeros(n)
-    np.add.at(vegetation, inverse, np.isin(obs_label, config.vegetation_labels).astype(np.float64))
+    vegetation = np.bincount(inverse, weights=np.isin(obs_label, config.semantics.vegetation_labels), minlength=n)
     is_vegetation = vegetation / counts > 0.5
-    weights = np.where(is_vegetation, config.vegetation_weight, 1.0)
+    weights = np.where(is_vegetation, config.landmarks.vegetation_weight, 1.0)
     keep &= weights > 0  # a zero weight removes the landmark from the problem
     remap = np.full(n, -1)
     remap[keep] = np.arange(keep.sum())

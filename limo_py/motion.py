@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
-from limo_py.se3 import pose_matrix, pose_vector, rotation_matrices, skew
+from limo_py.se3 import left_jacobians, pose_matrix, pose_vector, rotation_matrices, skew, skews
 
 #: Weight (per metre) of the scale prior used when too few features have depth to fix the scale.
 SCALE_PRIOR_WEIGHT = 100.0
@@ -52,6 +52,31 @@ def project(points: np.ndarray, camera_matrix: np.ndarray) -> np.ndarray:
     )
 
 
+def pnp_jacobian(x: np.ndarray, points: np.ndarray, camera_matrix: np.ndarray) -> np.ndarray:
+    """
+    The derivatives of the reprojection residuals ``project(R(r) X + t) - observed`` with respect to (r, t):
+    d(R(r) X) / dr = -[R(r) X]x J_l(r), d / dt = I.
+
+    :param x: (6,) rotation vector and translation
+    :param points: (N, 3) points in the previous camera frame
+    :param camera_matrix: 3x3 intrinsics
+    :return: (2 N, 6) the rows in the order of the residuals (u and v of each point)
+    """
+    rotated = points @ rotation_matrices(x[None, :3])[0].T
+    camera = rotated + x[3:]
+    clamped = camera[:, 2] < 1e-2  # project() holds such points at 1 cm, where they do not move with z
+    z = np.maximum(camera[:, 2], 1e-2)
+    d_proj = np.zeros((len(points), 2, 3))
+    d_proj[:, 0, 0] = camera_matrix[0, 0] / z
+    d_proj[:, 1, 1] = camera_matrix[1, 1] / z
+    d_proj[:, 0, 2] = np.where(clamped, 0.0, -camera_matrix[0, 0] * camera[:, 0] / z**2)
+    d_proj[:, 1, 2] = np.where(clamped, 0.0, -camera_matrix[1, 1] * camera[:, 1] / z**2)
+    d_pose = np.empty((len(points), 3, 6))
+    d_pose[:, :, :3] = -skews(rotated) @ left_jacobians(x[None, :3])[0]
+    d_pose[:, :, 3:] = np.eye(3)
+    return np.matmul(d_proj, d_pose).reshape(-1, 6)
+
+
 def sampson_distances(
     rotation: np.ndarray, translation: np.ndarray, x1: np.ndarray, x2: np.ndarray, k_inv: np.ndarray
 ) -> np.ndarray:
@@ -74,6 +99,44 @@ def sampson_distances(
     algebraic = np.einsum("ij,ij->i", h2, f_x1)
     norm = np.sqrt(f_x1[:, 0] ** 2 + f_x1[:, 1] ** 2 + ft_x2[:, 0] ** 2 + ft_x2[:, 1] ** 2)
     return algebraic / np.maximum(norm, 1e-12)
+
+
+def sampson_jacobian(
+    rotvec: np.ndarray, translation: np.ndarray, x1: np.ndarray, x2: np.ndarray, k_inv: np.ndarray
+) -> np.ndarray:
+    """
+    The derivatives of :func:`sampson_distances` with respect to the motion's rotation vector and translation.
+    With y = K^-1 [x, 1], E = [t]x R, A the first two rows of K^-T, a = y2^T E y1 and
+    N = sqrt(|A E y1|^2 + |A E^T y2|^2), the distance is a / N and its gradient with respect to E is
+    (y2 y1^T - a / N^2 ((A^T A E y1) y1^T + y2 (A^T A E^T y2)^T)) / N; dE/dt_k = [e_k]x R and, as
+    d R = [J_l(r) dr]x R, dE/dr_k = [t]x [J_l(r) e_k]x R.
+
+    :param rotvec: rotation vector from frame 1 to frame 2
+    :param translation: translation from frame 1 to frame 2
+    :param x1: (M, 2) pixels in frame 1
+    :param x2: (M, 2) pixels in frame 2
+    :param k_inv: inverse intrinsics
+    :return: (M, 6) derivatives by rotation vector and translation
+    """
+    rotation = rotation_matrices(rotvec[None])[0]
+    essential = skew(translation) @ rotation
+    y1 = np.c_[x1, np.ones(len(x1))] @ k_inv.T
+    y2 = np.c_[x2, np.ones(len(x2))] @ k_inv.T
+    a2 = k_inv.T[:2]
+    e_y1, et_y2 = y1 @ essential.T, y2 @ essential
+    u, v = e_y1 @ a2.T, et_y2 @ a2.T
+    algebraic = np.einsum("ij,ij->i", y2, e_y1)
+    norm = np.sqrt(np.sum(u**2, axis=1) + np.sum(v**2, axis=1))
+    safe = np.maximum(norm, 1e-12)
+    au, av = u @ a2, v @ a2  # A^T A E y1 and A^T A E^T y2
+    gradient = y2[:, :, None] * y1[:, None, :] - (algebraic / safe**2)[:, None, None] * (
+        au[:, :, None] * y1[:, None, :] + y2[:, :, None] * av[:, None, :]
+    )
+    gradient /= safe[:, None, None]
+    gradient[norm < 1e-12] = 0.0
+    left = left_jacobians(rotvec[None])[0]
+    d_essential = np.concatenate([skew(translation) @ skews(left.T) @ rotation, skews(np.eye(3)) @ rotation])
+    return gradient.reshape(len(x1), 9) @ d_essential.reshape(6, 9).T
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -112,7 +175,7 @@ def estimate_motion(
     :param reprojection_scale_px: Cauchy scale of the reprojection residuals
     :param epipolar_scale_px: Cauchy scale of the epipolar residuals
     :param min_pnp_points: fewest features with depth to fix the scale (below, the prior's scale is kept)
-    :param max_iterations: function evaluations of the solver
+    :param max_iterations: function evaluations of the solver (the analytic Jacobian costs none)
     :return: the motion and its inliers
     """
     k_inv = np.linalg.inv(camera_matrix)
@@ -144,13 +207,29 @@ def estimate_motion(
             parts.append([SCALE_PRIOR_WEIGHT * (np.linalg.norm(x[3:]) - prior_length)])
         return np.concatenate(parts) if parts else np.zeros(1)
 
+    def jacobian(x: np.ndarray) -> np.ndarray:
+        parts = []
+        if n:
+            parts.append(pnp_jacobian(x, points_3d, camera_matrix))
+        if m:
+            parts.append(sampson_jacobian(x[:3], x[3:], previous_2d, current_2d, k_inv))
+        if use_scale_prior:
+            parts.append(np.r_[0.0, 0.0, 0.0, SCALE_PRIOR_WEIGHT * x[3:] / max(float(np.linalg.norm(x[3:])), 1e-12)][None])
+        return np.concatenate(parts)
+
     scales = np.concatenate(
         [np.full(2 * n, reprojection_scale_px), np.full(m, epipolar_scale_px), np.full(int(use_scale_prior), 1e6)]
     )
     if len(scales) < 6:
         return MotionEstimate(motion=prior.copy(), pnp_inliers=np.zeros(n, bool), epipolar_inliers=np.zeros(m, bool))
     solution = least_squares(
-        residuals, pose_vector(start), loss=cauchy_loss(scales), method="trf", max_nfev=max_iterations, x_scale=1.0
+        residuals,
+        pose_vector(start),
+        jac=jacobian,
+        loss=cauchy_loss(scales),
+        method="trf",
+        max_nfev=max_iterations,
+        x_scale=1.0,
     )
     motion = pose_matrix(solution.x)
     final = solution.fun

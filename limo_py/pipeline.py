@@ -20,6 +20,8 @@ from limo_py.motion import estimate_motion, project
 from limo_py.moving_objects import moving_object_ids, object_map, touching_object
 from limo_py.se3 import pose_matrix, pose_vector
 
+#: The stages :attr:`OdometryStats.stage_seconds` times.
+STAGES: tuple[str, ...] = ("tracking", "depth", "motion", "backend")
 #: Fewest landmarks worth a bundle adjustment.
 MIN_BA_LANDMARKS = 10
 
@@ -41,6 +43,9 @@ class OdometryStats:
     :param moving_objects: objects judged moving per frame (their edge features are left out)
     :param parked_objects: objects judged parked per frame
     :param seconds: processing time per frame (without reading the files)
+    :param stage_seconds: processing time summed over the frames per stage: ``tracking`` (features), ``depth`` (lidar
+        projection, ground plane, feature depths), ``motion`` (moving objects and frame-to-frame motion), ``backend``
+        (keyframes, landmark selection and bundle adjustment)
     """
 
     features: list[int] = field(default_factory=list)
@@ -51,6 +56,7 @@ class OdometryStats:
     moving_objects: list[int] = field(default_factory=list)
     parked_objects: list[int] = field(default_factory=list)
     seconds: list[float] = field(default_factory=list)
+    stage_seconds: dict[str, float] = field(default_factory=lambda: dict.fromkeys(STAGES, 0.0))
 
     @property
     def seconds_per_frame(self) -> float:
@@ -79,6 +85,8 @@ class LimoOdometry:
         self._tracker = FeatureTracker(self.config)
         self._selector = KeyframeSelector(self.config)
         self._rng = np.random.default_rng(self.config.seed)
+        # Its own stream for the middle landmark bin, so that the landmark choice leaves the RANSAC draws alone.
+        self._landmark_rng = np.random.default_rng([self.config.seed, 1])
         self._window: list[Keyframe] = []
         self._keyframe_pose: dict[int, np.ndarray] = {}  # frame -> camera-to-world pose of the keyframe
         self._relative: list[tuple[int, np.ndarray]] = []  # per frame: (reference keyframe, pose relative to it)
@@ -101,12 +109,13 @@ class LimoOdometry:
         start = time.perf_counter()
         frame = len(self._relative)
         features = self._tracker.track(image, label_image, self._predict())
-        cloud = project_lidar(scan, self.velo_to_cam, self.camera_matrix, self.image_size, min_depth_m=c.min_depth_m)
+        after_tracking = time.perf_counter()
+        cloud = project_lidar(scan, self.velo_to_cam, self.camera_matrix, self.image_size, min_depth_m=c.depth.min_depth_m)
         fitted = fit_ground_plane(
             cloud,
-            threshold_m=c.ground_ransac_threshold_m,
-            iterations=c.ground_ransac_iterations,
-            max_depth_m=c.ground_max_depth_m,
+            threshold_m=c.ground.ransac_threshold_m,
+            iterations=c.ground.ransac_iterations,
+            max_depth_m=c.ground.max_depth_m,
             rng=self._rng,
         )
         plane, ground_mask = fitted if fitted is not None else (None, np.zeros(len(cloud), dtype=bool))
@@ -120,10 +129,11 @@ class LimoOdometry:
             feature_labels=features.labels if label_image is not None else None,
         )
         depths = feature_depths.depth
+        after_depth = time.perf_counter()
 
-        if label_image is not None and c.moving_object_window_px > 0:
-            objects = object_map(label_image, c.dynamic_labels)
-            touching = touching_object(objects, features.points, c.moving_object_window_px)
+        if label_image is not None and c.semantics.moving_object_window_px > 0:
+            objects = object_map(label_image, c.semantics.dynamic_labels)
+            touching = touching_object(objects, features.points, c.semantics.moving_object_window_px)
         else:
             touching = np.zeros(len(features.ids), dtype=np.int32)
         objects_seen = set(np.unique(touching[touching > 0]).tolist())
@@ -135,6 +145,7 @@ class LimoOdometry:
             self._last_motion = motion
             pose = self._previous[2] @ np.linalg.inv(motion)
 
+        after_motion = time.perf_counter()
         reference = self._relative[-1][0] if self._relative else frame
         since_keyframe = np.linalg.inv(self._keyframe_pose[reference]) @ pose if self._keyframe_pose else np.eye(4)
         if self._selector.is_keyframe(time_s, since_keyframe):
@@ -158,7 +169,12 @@ class LimoOdometry:
         self.stats.with_depth.append(int(np.isfinite(depths).sum()))
         self.stats.moving_objects.append(len(moving))
         self.stats.parked_objects.append(len(objects_seen - moving))
-        self.stats.seconds.append(time.perf_counter() - start)
+        end = time.perf_counter()
+        self.stats.seconds.append(end - start)
+        for stage, seconds in zip(
+            STAGES, (after_tracking - start, after_depth - after_tracking, after_motion - after_depth, end - after_motion)
+        ):
+            self.stats.stage_seconds[stage] += seconds
         return pose
 
     def _frame_motion(self, features: TrackedFeatures, touching: np.ndarray, frame: int) -> tuple[np.ndarray, set[int]]:
@@ -173,17 +189,19 @@ class LimoOdometry:
         :raises TrackingLostError: when too few features are tracked or the motion is not finite
         """
         c = self.config
+        if self._previous is None:
+            raise RuntimeError("the first frame has no motion; _frame_motion needs a previous frame")
         previous_ids, previous_depths, _ = self._previous
         tracked = features.tracked
-        if tracked.sum() < c.min_tracked_features:
+        if tracked.sum() < c.tracking.min_tracked_features:
             count = int(tracked.sum())
-            raise TrackingLostError(f"frame {frame}: only {count} features tracked ({c.min_tracked_features=})")
+            raise TrackingLostError(f"frame {frame}: only {count} features tracked ({c.tracking.min_tracked_features=})")
         depth_before = previous_depths[np.searchsorted(previous_ids, features.ids[tracked])]
         before, after = features.previous_points[tracked], features.points[tracked]
         has_depth = np.isfinite(depth_before)
         points_3d = (np.c_[before[has_depth], np.ones(has_depth.sum())] @ self._k_inv.T) * depth_before[has_depth, None]
         near_object = touching[tracked] > 0
-        if (~near_object).sum() < c.min_tracked_features:
+        if (~near_object).sum() < c.tracking.min_tracked_features:
             near_object[:] = False
         motion = self._motion(points_3d, after, before, has_depth, ~near_object)
         residuals = np.full(len(touching), np.nan)
@@ -191,7 +209,7 @@ class LimoOdometry:
             project(points_3d @ motion[:3, :3].T + motion[:3, 3], self.camera_matrix) - after[has_depth], axis=1
         )
         moving = moving_object_ids(
-            touching, residuals, threshold_px=c.moving_object_px, min_features=c.moving_object_min_features
+            touching, residuals, threshold_px=c.semantics.moving_object_px, min_features=c.semantics.moving_object_min_features
         )
         on_moving = np.isin(touching[tracked], list(moving))
         if not np.array_equal(on_moving, near_object):
@@ -211,10 +229,10 @@ class LimoOdometry:
             after[~has_depth & use],
             self.camera_matrix,
             prior=self._last_motion,
-            reprojection_scale_px=c.motion_reprojection_cauchy_px,
-            epipolar_scale_px=c.motion_epipolar_cauchy_px,
-            min_pnp_points=c.motion_min_pnp_points,
-            max_iterations=c.motion_max_iterations,
+            reprojection_scale_px=c.motion.reprojection_cauchy_px,
+            epipolar_scale_px=c.motion.epipolar_cauchy_px,
+            min_pnp_points=c.motion.min_pnp_points,
+            max_iterations=c.motion.max_iterations,
         )
         if not np.all(np.isfinite(estimate.motion)):
             raise TrackingLostError(f"frame {len(self._relative)}: the motion estimate is not finite")
@@ -241,11 +259,13 @@ class LimoOdometry:
         c = self.config
         self.stats.keyframes.append(keyframe.frame)
         self._keyframe_pose[keyframe.frame] = pose
-        self._window = (self._window + [keyframe])[-c.ba_window_keyframes :]
-        if not c.bundle_adjustment or len(self._window) < 3:
+        self._window = (self._window + [keyframe])[-c.ba.window_keyframes :]
+        if not c.ba.enabled or len(self._window) < 3:
             return pose
         poses_cw = np.array([np.linalg.inv(self._keyframe_pose[kf.frame]) for kf in self._window])
-        landmarks = select_landmarks(self._window, poses_cw, self.camera_matrix, c, self._landmark_positions)
+        landmarks = select_landmarks(
+            self._window, poses_cw, self.camera_matrix, c, self._landmark_positions, rng=self._landmark_rng
+        )
         if len(landmarks.ids) < MIN_BA_LANDMARKS:
             return pose
         result = bundle_adjust(poses_cw, landmarks, self.camera_matrix, c)
@@ -294,7 +314,10 @@ def run_sequence(
     :param progress: show a progress bar
     :return: (N, 4, 4) camera-to-world poses and the run's counters
     :raises TrackingLostError: when the odometry fails
+    :raises ValueError: for ``max_frames`` below 1
     """
+    if max_frames is not None and max_frames < 1:
+        raise ValueError(f"{max_frames=} must be >= 1 (None processes every frame)")
     odometry = LimoOdometry(sequence.calibration, sequence.image_size, config)
     count = len(sequence) if max_frames is None else min(max_frames, len(sequence))
     for index in tqdm(range(count), desc=f"limo {sequence.name}", unit="frame", disable=not progress):

@@ -24,11 +24,15 @@ def rotation_matrices(rotvecs: np.ndarray) -> np.ndarray:
     one_minus_cos = (1.0 - np.cos(theta))[:, None, None]
     rotation = np.eye(3) + sin * kx + one_minus_cos * (kx @ kx)
     # Near zero angle the axis is undefined; R = I + [r]x to first order.
-    rotation[small] = np.eye(3) + _skew(rotvecs[small])
+    rotation[small] = np.eye(3) + skews(rotvecs[small])
     return rotation
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
+def skews(v: np.ndarray) -> np.ndarray:
+    """
+    :param v: (N, 3) vectors
+    :return: (N, 3, 3) their cross-product matrices
+    """
     out = np.zeros((len(v), 3, 3))
     out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
     out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
@@ -40,7 +44,24 @@ def skew(v: np.ndarray) -> np.ndarray:
     :param v: a 3-vector
     :return: its 3x3 cross-product matrix
     """
-    return _skew(np.asarray(v, dtype=np.float64)[None])[0]
+    return skews(np.asarray(v, dtype=np.float64)[None])[0]
+
+
+def left_jacobians(rotvecs: np.ndarray) -> np.ndarray:
+    """
+    SO(3) left Jacobians J_l(r) = I + (1 - cos t) / t^2 [r]x + (t - sin t) / t^3 [r]x^2, so that
+    d(R(r) y) / dr = -[R(r) y]x J_l(r).
+
+    :param rotvecs: (N, 3) rotation vectors
+    :return: (N, 3, 3) their left Jacobians
+    """
+    theta = np.linalg.norm(rotvecs, axis=1)
+    small = theta < 1e-6
+    t = np.where(small, 1.0, theta)
+    a = np.where(small, 0.5, (1.0 - np.cos(t)) / t**2)
+    b = np.where(small, 1.0 / 6.0, (t - np.sin(t)) / t**3)
+    k = skews(rotvecs)
+    return np.eye(3) + a[:, None, None] * k + b[:, None, None] * (k @ k)
 
 
 def rotation_vector(rotation: np.ndarray) -> np.ndarray:

@@ -55,7 +55,7 @@ def test_bundle_adjustment_recovers_motion_and_structure_despite_outliers():
     points = _landmarks(rng, 300)
     keyframes = _keyframes(truth, points, rng, outlier_fraction=0.08)
     start = _perturb(truth, rng)
-    config = LimoConfig(outlier_rejection_quantile=0.9)
+    config = LimoConfig().replace(outlier_rejection_quantile=0.9)
     landmarks = select_landmarks(keyframes, start, K, config, {})
     assert len(landmarks.ids) == 300
     result = bundle_adjust(start, landmarks, K, config)
@@ -80,7 +80,7 @@ def test_quantile_one_keeps_every_observation_and_skips_the_resolve():
     truth = _trajectory(4)
     points = _landmarks(rng, 100)
     keyframes = _keyframes(truth, points, rng)
-    config = LimoConfig(outlier_rejection_quantile=1.0)
+    config = LimoConfig().replace(outlier_rejection_quantile=1.0)
     landmarks = select_landmarks(keyframes, _perturb(truth, rng), K, config, {})
     result = bundle_adjust(_perturb(truth, rng), landmarks, K, config)
     assert result.inliers.all() and not result.resolved
@@ -95,7 +95,7 @@ def test_depth_cost_fixes_the_scale():
     keyframes = _keyframes(truth, points, rng, depth_fraction=0.7)
     start = truth.copy()
     start[:, :3, 3] *= 0.9
-    config = LimoConfig(ba_scale_weight=0.0, outlier_rejection_quantile=1.0)
+    config = LimoConfig().replace(scale_weight=0.0, outlier_rejection_quantile=1.0)
     landmarks = select_landmarks(keyframes, start, K, config, {})
     result = bundle_adjust(start, landmarks, K, config)
     assert _pose_errors(result.poses_cw, truth)[0] < 0.02
@@ -137,7 +137,7 @@ def test_depth_cost_to_the_plane_is_blind_to_drift_along_the_surface():
     start = _perturb(truth, rng)
     errors = {}
     for to_plane in (True, False):
-        config = LimoConfig(ba_depth_to_plane=to_plane, outlier_rejection_quantile=1.0)
+        config = LimoConfig().replace(depth_to_plane=to_plane, outlier_rejection_quantile=1.0)
         landmarks = select_landmarks(keyframes, start, K, config, {})
         # At the true poses and positions the road's depth residuals vanish only when measured to the plane.
         problem = _Problem(truth, landmarks, K, config, np.ones(len(landmarks.obs_keyframe), bool))
@@ -157,7 +157,7 @@ def test_analytic_jacobian_matches_finite_differences(to_plane):
     rng = np.random.default_rng(8)
     truth, _, keyframes = _drifting_ground(0.3, rng)
     start = _perturb(truth, rng)
-    config = LimoConfig(ba_depth_to_plane=to_plane)
+    config = LimoConfig().replace(depth_to_plane=to_plane)
     landmarks = select_landmarks(keyframes, start, K, config, {})
     problem = _Problem(start, landmarks, K, config, np.ones(len(landmarks.obs_keyframe), bool))
     x = problem.pack(start, landmarks.positions)
@@ -170,29 +170,87 @@ def test_analytic_jacobian_matches_finite_differences(to_plane):
         np.testing.assert_allclose(analytic[:, column], numeric, rtol=1e-4, atol=1e-4)
 
 
-def test_landmark_bins_keep_at_most_their_maximum_longest_tracks_first():
-    rng = np.random.default_rng(3)
+def test_schur_step_equals_the_dense_solve_of_the_damped_normal_equations():
+    # Reference: J^T W J and J^T W r built densely from the sparse Jacobian, damped the same way, solved directly.
+    rng = np.random.default_rng(9)
+    truth, _, keyframes = _drifting_ground(0.3, rng)
+    start = _perturb(truth, rng)
+    config = LimoConfig()
+    landmarks = select_landmarks(keyframes, start, K, config, {})
+    problem = _Problem(start, landmarks, K, config, np.ones(len(landmarks.obs_keyframe), bool))
+    x = problem.pack(start, landmarks.positions)
+    residuals = problem.residuals(x)
+    jacobian = problem.jacobian(x).toarray()
+    weights = problem.loss(residuals**2)[1]
+    hessian = jacobian.T @ (weights[:, None] * jacobian)
+    gradient = jacobian.T @ (weights * residuals)
+    n_pose = 6 * (len(start) - 1)
+    normal = problem.normal_equations(x, residuals)
+    np.testing.assert_allclose(normal.h_pp, hessian[:n_pose, :n_pose], rtol=1e-9, atol=1e-9 * np.abs(hessian).max())
+    np.testing.assert_allclose(normal.g_p, gradient[:n_pose], rtol=1e-9, atol=1e-9 * np.abs(gradient).max())
+    for damping in (1e-4, 0.3):
+        damped = hessian + damping * np.diag(np.diag(hessian) + 1e-9)
+        dense = np.linalg.solve(damped, -gradient)
+        delta_p, delta_l = problem.schur_step(normal, damping)
+        np.testing.assert_allclose(np.concatenate([delta_p, delta_l.ravel()]), dense, rtol=1e-6, atol=1e-9)
+
+
+def _binned_keyframes(rng: np.random.Generator) -> tuple[np.ndarray, list[Keyframe]]:
+    """60 near, 60 middle and 60 far landmarks seen in 4 keyframes; landmarks 0..9 (near), 60..69 (middle) and
+    120..129 (far) are missing from the first keyframe, so their tracks are shorter."""
     truth = _trajectory(4)
     near = np.c_[rng.uniform(-2, 2, 60), rng.uniform(-1, 1, 60), rng.uniform(6, 10, 60)]
     middle = np.c_[rng.uniform(-4, 4, 60), rng.uniform(-1, 1, 60), rng.uniform(16, 22, 60)]
     far = np.c_[rng.uniform(-8, 8, 60), rng.uniform(-1, 1, 60), rng.uniform(30, 40, 60)]
-    points = np.concatenate([near, middle, far])
-    keyframes = _keyframes(truth, points, rng, depth_fraction=1.0)
-    # Landmarks 0..9 are missing from the first keyframe: shorter tracks, picked last.
+    keyframes = _keyframes(truth, np.concatenate([near, middle, far]), rng, depth_fraction=1.0)
     first = keyframes[0]
-    keep = first.ids >= 10
+    keep = (first.ids % 60) >= 10
     keyframes[0] = Keyframe(
         frame=0, ids=first.ids[keep], points=first.points[keep], depths=first.depths[keep], labels=first.labels[keep]
     )
+    return truth, keyframes
+
+
+def test_landmark_bins_keep_at_most_their_maximum_longest_tracks_first():
+    truth, keyframes = _binned_keyframes(np.random.default_rng(3))
     # Depths are measured in the newest keyframe, 3 m further along: near < 12 m, middle < 25 m.
-    config = LimoConfig(max_landmarks_near=40, max_landmarks_middle=25, max_landmarks_far=0)
+    config = LimoConfig().replace(max_landmarks_near=40, max_landmarks_middle=25, max_landmarks_far=0, selection="longest")
     landmarks = select_landmarks(keyframes, truth, K, config, {})
     assert np.bincount(landmarks.bins, minlength=3).tolist() == [40, 25, 0]
     near_ids = landmarks.ids[landmarks.bins == 0]
     assert np.all(near_ids >= 10)  # 50 full-length near tracks exist, so the 10 short ones are left out
-    assert np.all((landmarks.ids[landmarks.bins == 1] >= 60) & (landmarks.ids[landmarks.bins == 1] < 120))
+    assert np.all((landmarks.ids[landmarks.bins == 1] >= 70) & (landmarks.ids[landmarks.bins == 1] < 120))
     none = select_landmarks(keyframes, truth, K, config.replace(max_landmarks_near=0, max_landmarks_middle=0), {})
     assert len(none.ids) == 0 and len(none.obs_keyframe) == 0
+
+
+def test_limo_selection_keeps_the_largest_flow_near_a_random_middle_and_the_longest_far():
+    truth, keyframes = _binned_keyframes(np.random.default_rng(3))
+    config = LimoConfig().replace(max_landmarks_near=20, max_landmarks_middle=25, max_landmarks_far=30)
+    assert config.landmarks.selection == "limo"  # LIMO's rule is the default
+    landmarks = select_landmarks(keyframes, truth, K, config, {}, rng=np.random.default_rng(0))
+    assert np.bincount(landmarks.bins, minlength=3).tolist() == [20, 25, 30]
+    # Near: the 20 largest image flows (summed pixel distance between consecutive observations), computed plainly.
+    flow = {}
+    for track in range(60):
+        seen = [kf.points[kf.ids == track][0] for kf in keyframes if track in kf.ids]
+        flow[track] = sum(np.linalg.norm(b - a) for a, b in zip(seen[:-1], seen[1:]))
+    assert set(landmarks.ids[landmarks.bins == 0]) == set(sorted(flow, key=lambda t: -flow[t])[:20])
+    # Far: the longest tracks, so none of the 10 short ones.
+    assert np.all(landmarks.ids[landmarks.bins == 2] >= 130)
+    # Middle: a uniform random choice of 25 of the 60, short tracks included, which changes with the generator.
+    chosen = np.zeros(180)
+    picks = set()
+    for seed in range(200):
+        pick = select_landmarks(keyframes, truth, K, config, {}, rng=np.random.default_rng(seed))
+        middle = pick.ids[pick.bins == 1]
+        chosen[middle] += 1
+        picks.add(tuple(sorted(middle)))
+    frequency = chosen[60:120] / 200
+    assert np.all((frequency > 0.25) & (frequency < 0.6)) and abs(frequency.mean() - 25 / 60) < 1e-12
+    assert len(picks) == 200
+    again = select_landmarks(keyframes, truth, K, config, {}, rng=np.random.default_rng(0))
+    np.testing.assert_array_equal(again.ids, landmarks.ids)
 
 
 def test_vegetation_landmarks_get_weight_mu_and_zero_removes_them():
@@ -201,9 +259,9 @@ def test_vegetation_landmarks_get_weight_mu_and_zero_removes_them():
     points = _landmarks(rng, 100)
     label_of = np.where(np.arange(100) < 30, labels.VEGETATION, labels.BUILDING)
     keyframes = _keyframes(truth, points, rng, label_of=label_of)
-    landmarks = select_landmarks(keyframes, truth, K, LimoConfig(vegetation_weight=0.25), {})
+    landmarks = select_landmarks(keyframes, truth, K, LimoConfig().replace(vegetation_weight=0.25), {})
     np.testing.assert_allclose(landmarks.weights, np.where(landmarks.ids < 30, 0.25, 1.0))
-    without = select_landmarks(keyframes, truth, K, LimoConfig(vegetation_weight=0.0), {})
+    without = select_landmarks(keyframes, truth, K, LimoConfig().replace(vegetation_weight=0.0), {})
     assert without.ids.min() == 30 and len(without.ids) == 70
 
 
@@ -220,16 +278,14 @@ def test_a_low_vegetation_weight_protects_the_poses_from_swaying_trees():
     start = _perturb(truth, rng)
     errors = {}
     for mu in (1.0, 0.05):
-        config = LimoConfig(vegetation_weight=mu, outlier_rejection_quantile=1.0)
+        config = LimoConfig().replace(vegetation_weight=mu, outlier_rejection_quantile=1.0)
         landmarks = select_landmarks(keyframes, start, K, config, {})
         errors[mu] = _pose_errors(bundle_adjust(start, landmarks, K, config).poses_cw, truth)[1]
     assert errors[0.05] < 0.5 * errors[1.0]
 
 
 def test_keyframe_selection_rejects_standstill_and_keeps_one_every_interval():
-    selector = KeyframeSelector(
-        LimoConfig(keyframe_interval_s=0.3, keyframe_min_translation_m=0.1, keyframe_max_rotation_deg=5.0)
-    )
+    selector = KeyframeSelector(LimoConfig().replace(interval_s=0.3, min_translation_m=0.1, max_rotation_deg=5.0))
     moved = pose_matrix(np.array([0, 0, 0, 0, 0, 1.0]))
     assert selector.is_keyframe(0.0, np.eye(4))  # the first frame
     assert not selector.is_keyframe(0.1, moved)  # too soon
@@ -246,12 +302,12 @@ def test_scipy_solver_lowers_the_cost_on_the_same_problem():
     points = _landmarks(rng, 80)
     keyframes = _keyframes(truth, points, rng)
     start = _perturb(truth, rng)
-    config = LimoConfig(ba_solver="scipy", ba_max_iterations=20, outlier_rejection_quantile=1.0)
+    config = LimoConfig().replace(solver="scipy", outlier_rejection_quantile=1.0, **{"ba.max_iterations": 20})
     landmarks = select_landmarks(keyframes, start, K, config, {})
     result = bundle_adjust(start, landmarks, K, config)
     assert result.cost_after < 0.5 * result.cost_before
-    with pytest.raises(ValueError, match="ba_solver='ceres' must be"):
-        LimoConfig(ba_solver="ceres")
+    with pytest.raises(ValueError, match="ba.solver='ceres' must be one of 'schur', 'scipy'"):
+        LimoConfig().replace(solver="ceres")
 
 
 def test_frames_between_keyframes_share_the_adjustment_of_the_later_keyframe():

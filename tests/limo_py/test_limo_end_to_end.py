@@ -59,7 +59,7 @@ def test_objects_are_judged_moving_or_parked_and_the_check_can_be_turned_off(dat
     _, stats = run_sequence(sequence, LimoConfig(), max_frames=20, progress=False)
     # The street has parked cars along both kerbs and oncoming traffic.
     assert sum(stats.moving_objects) > 0 and sum(stats.parked_objects) > 0
-    _, off = run_sequence(sequence, LimoConfig(moving_object_window_px=0), max_frames=20, progress=False)
+    _, off = run_sequence(sequence, LimoConfig().replace(moving_object_window_px=0), max_frames=20, progress=False)
     assert sum(off.moving_objects) == sum(off.parked_objects) == 0
 
 
@@ -85,10 +85,10 @@ def test_clis_exit_2_with_one_line_naming_the_problem(dataset, tmp_path, capsys)
         run_main([str(broken), "--out", str(tmp_path / "x.txt")])
     assert error.value.code == 2
     message = capsys.readouterr().err.strip()
-    assert message.count("\n") == 0 and "calib.txt:1: P0 needs 12 finite numbers" in message
+    assert message.count("\n") == 0 and "calib.txt:1: P0 needs 12 numbers (a 3x4 matrix), got 2" in message
     with pytest.raises(SystemExit) as error:
         run_main([str(dataset / "sequences" / "04"), "--out", str(tmp_path / "x.txt"), "--set", "vegetation_weight=2"])
-    assert error.value.code == 2 and "vegetation_weight=2 must be in [0, 1]" in capsys.readouterr().err
+    assert error.value.code == 2 and "landmarks.vegetation_weight=2 must be in [0, 1]" in capsys.readouterr().err
     short = tmp_path / "short.txt"
     short.write_text("1 0 0 0 0 1 0 0 0 0 1 0\n" * 3)
     with pytest.raises(SystemExit) as error:
@@ -99,10 +99,44 @@ def test_clis_exit_2_with_one_line_naming_the_problem(dataset, tmp_path, capsys)
     assert error.value.code == 2 and "frames=1 must be >= 2" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("frames", ["0", "-3"])
+def test_limo_run_refuses_no_frames(dataset, tmp_path, capsys, frames):
+    with pytest.raises(SystemExit) as error:
+        run_main([str(dataset / "sequences" / "04"), "--out", str(tmp_path / "x.txt"), "--max-frames", frames])
+    assert error.value.code == 2
+    assert (
+        capsys.readouterr().err.strip()
+        == f"limo-run: error: --max-frames {frames} must be >= 1 (leave it out to process every frame)"
+    )
+    with pytest.raises(ValueError, match=r"max_frames=0 must be >= 1"):
+        run_sequence(KittiSequence(dataset / "sequences" / "04"), max_frames=0)
+
+
+def test_limo_run_refuses_a_folder_as_out(dataset, tmp_path, capsys):
+    with pytest.raises(SystemExit) as error:
+        run_main([str(dataset / "sequences" / "04"), "--out", str(tmp_path)])
+    assert error.value.code == 2
+    message = capsys.readouterr().err.strip()
+    assert message.count("\n") == 0 and f"--out {tmp_path} is a folder; name the poses file to write" in message
+
+
+def test_limo_run_warns_about_a_bad_poses_file_and_goes_on(dataset, tmp_path, capsys):
+    root = tmp_path / "data"
+    shutil.copytree(dataset / "sequences" / "04", root / "sequences" / "04")
+    (root / "poses").mkdir()
+    (root / "poses" / "04.txt").write_text("1 0 0 0 0 1 0 0 0 0 1 0\n" * 3)
+    out = tmp_path / "04.txt"
+    assert run_main([str(root / "sequences" / "04"), "--out", str(out), "--max-frames", "4", "--no-progress"]) == 0
+    captured = capsys.readouterr()
+    assert f"limo-run: warning: {root / 'poses' / '04.txt'}: 3 poses but {FRAMES} frames" in captured.err
+    assert "going on without ground truth" in captured.err and "APE" not in captured.out
+    assert len(read_poses(out)) == 4
+
+
 def test_lost_tracking_raises(dataset):
     sequence = KittiSequence(dataset / "sequences" / "04")
     with pytest.raises(TrackingLostError, match="features tracked"):
-        run_sequence(sequence, LimoConfig(min_tracked_features=100000), max_frames=3, progress=False)
+        run_sequence(sequence, LimoConfig().replace(min_tracked_features=100000), max_frames=3, progress=False)
 
 
 def test_ga_target_fitness_is_one_over_the_mean_error(dataset):
@@ -126,7 +160,7 @@ def test_ga_target_fitness_is_one_over_the_mean_error(dataset):
     }
     value, metrics = fitness(params, seed=0)
     assert value == pytest.approx(1.0 / metrics["04"]["ape_rmse_m"])
-    with pytest.raises(ValueError, match="not LimoConfig parameters"):
+    with pytest.raises(ValueError, match="genes must be LimoConfig parameters: unknown LimoConfig parameter 'delta'"):
         fitness({"delta": 0.5}, seed=0)
     from ga_tune.errors import ConfigError
     from ga_tune.space import FloatGene, SearchSpace

@@ -9,8 +9,8 @@ from limo_py.config import LimoConfig
 from limo_py.depth import estimate_depths, index_lidar, project_lidar
 from limo_py.features import FeatureTracker, dynamic_fraction, flow_outliers
 from limo_py.ground import GroundPlane, fit_ground_plane
-from limo_py.motion import cauchy_loss, estimate_motion, project
-from limo_py.se3 import pose_matrix, rotation_angle_deg
+from limo_py.motion import cauchy_loss, estimate_motion, pnp_jacobian, project, sampson_distances, sampson_jacobian
+from limo_py.se3 import pose_matrix, rotation_angle_deg, rotation_matrices
 
 K = np.array([[500.0, 0.0, 320.0], [0.0, 500.0, 120.0], [0.0, 0.0, 1.0]])
 SIZE = (640, 240)
@@ -91,7 +91,7 @@ def test_a_feature_past_the_edge_of_a_nearer_plane_gets_no_depth_from_it():
     assert np.isnan(surrounded.depth[:2]).all()
     np.testing.assert_allclose(surrounded.depth[2:], 8.0, rtol=1e-6)
     # Without the test the features past the edge take the near plane's depth, 12 m short.
-    unchecked = estimate_depths(features, lidar, K, LimoConfig(depth_surrounded_by_foreground=False))
+    unchecked = estimate_depths(features, lidar, K, LimoConfig().replace(surrounded_by_foreground=False))
     np.testing.assert_allclose(unchecked.depth, 8.0, rtol=1e-6)
 
 
@@ -112,7 +112,7 @@ def test_ransac_ground_plane_and_ground_feature_depth():
         features,
         lidar,
         K,
-        LimoConfig(ground_local_height=False),
+        LimoConfig().replace(local_height=False),
         ground_plane=GroundPlane(normal=np.array([0, -1.0, 0]), offset=1.65),
         feature_labels=np.array([labels.ROAD]),
     )
@@ -134,7 +134,7 @@ def test_ground_depth_follows_the_local_ground_height():
     np.testing.assert_allclose(verge_points @ local.plane_normal[1], 10.0, rtol=1e-9)
     # One plane for the frame puts the verge feature 1.8 % too near.
     single = estimate_depths(
-        features, lidar, K, LimoConfig(ground_local_height=False), ground_plane=plane, feature_labels=feature_labels
+        features, lidar, K, LimoConfig().replace(local_height=False), ground_plane=plane, feature_labels=feature_labels
     )
     np.testing.assert_allclose(single.depth, [10.0, 10.0 * 1.65 / 1.68], rtol=1e-9)
 
@@ -203,6 +203,25 @@ def test_epipolar_only_motion_keeps_the_prior_scale():
     assert rotation_angle_deg(np.linalg.inv(truth) @ estimate.motion) < 0.05
 
 
+def test_motion_jacobians_match_finite_differences():
+    rng = np.random.default_rng(11)
+    k_inv = np.linalg.inv(K)
+    x = np.array([0.02, -0.05, 0.01, 0.1, -0.05, 0.9])
+    points = np.c_[rng.uniform(-5, 5, 20), rng.uniform(-2, 2, 20), rng.uniform(5, 30, 20)]
+    x1 = rng.uniform(0, 600, (15, 2))
+    x2 = x1 + rng.normal(0, 3, (15, 2))
+
+    def pnp(v):
+        return project(points @ rotation_matrices(v[None, :3])[0].T + v[3:], K).ravel()
+
+    def sampson(v):
+        return sampson_distances(rotation_matrices(v[None, :3])[0], v[3:], x1, x2, k_inv)
+
+    for residuals, analytic in ((pnp, pnp_jacobian(x, points, K)), (sampson, sampson_jacobian(x[:3], x[3:], x1, x2, k_inv))):
+        numeric = np.stack([(residuals(x + step) - residuals(x - step)) / 2e-7 for step in np.eye(6) * 1e-7], axis=1)
+        np.testing.assert_allclose(analytic, numeric, rtol=1e-5, atol=1e-5 * np.abs(numeric).max())
+
+
 def test_cauchy_loss_matches_its_formula_and_derivatives():
     scales = np.array([1.6, 0.16, 2.0])
     weights = np.array([1.0, 0.5, 2.0])
@@ -225,7 +244,7 @@ def test_tracker_follows_a_shift_and_rejects_dynamic_features():
     first, second = big[20:260, 20:340], big[18:258, 17:337]  # content moves by (+3, +2) px
     label_image = np.full(first.shape, labels.BUILDING, np.uint8)
     label_image[:, 200:] = labels.CAR
-    tracker = FeatureTracker(LimoConfig(max_features=300))
+    tracker = FeatureTracker(LimoConfig().replace(max_features=300))
     features = tracker.track(first, label_image)
     assert len(features.ids) > 100 and not features.tracked.any()
     assert np.all(features.points[:, 0] < 200 + 4)  # nothing on the car
@@ -249,7 +268,7 @@ def test_tracker_keeps_a_predicted_flow_too_large_for_the_pyramid():
     blocks = rng.integers(0, 255, (100, 166)).astype(np.uint8)
     big = cv2.GaussianBlur(cv2.resize(blocks, (498, 300), interpolation=cv2.INTER_NEAREST), (3, 3), 0)
     first, second = big[20:260, 100:420], big[20:260, 40:360]  # content moves by (+60, 0) px
-    tracker = FeatureTracker(LimoConfig(max_features=300))
+    tracker = FeatureTracker(LimoConfig().replace(max_features=300))
     features = tracker.track(first)
     truth = features.points + np.array([60.0, 0.0])
     moved = tracker.track(second, predicted=truth)
@@ -272,18 +291,20 @@ def test_tracked_points_are_relocalised_onto_their_corner():
 
     # Every drifted track lands on one repeatable position near the corner, so the error stops adding up along the
     # track (cornerSubPix's own bias on an 8-bit L-corner is about 0.2 px, the same in every frame).
-    refined = FeatureTracker(LimoConfig(klt_subpixel_window_px=4))._relocalise(image, drifted)
+    refined = FeatureTracker(LimoConfig().replace(klt_subpixel_window_px=4))._relocalise(image, drifted)
     assert np.max(np.linalg.norm(refined - refined.mean(axis=0), axis=1)) < 0.01
     assert np.linalg.norm(refined[0] - true_corner) < 0.3
     off = FeatureTracker(LimoConfig())._relocalise(image, drifted)  # off by default
     np.testing.assert_array_equal(off, drifted)
     # A refinement that would move a point further than allowed (onto another corner) is ignored.
-    capped = FeatureTracker(LimoConfig(klt_subpixel_window_px=4, klt_subpixel_max_shift_px=0.3))._relocalise(image, drifted)
+    capped = FeatureTracker(LimoConfig().replace(klt_subpixel_window_px=4, klt_subpixel_max_shift_px=0.3))._relocalise(
+        image, drifted
+    )
     np.testing.assert_array_equal(capped, drifted)
-    with pytest.raises(ValueError, match=r"klt_subpixel_window_px=1\.5 must be an integer >= 0"):
-        LimoConfig(klt_subpixel_window_px=1.5)
-    with pytest.raises(ValueError, match=r"klt_subpixel_max_shift_px=0 must be > 0"):
-        LimoConfig(klt_subpixel_max_shift_px=0)
+    with pytest.raises(ValueError, match=r"tracking\.klt_subpixel_window_px=1\.5 must be an integer"):
+        LimoConfig().replace(klt_subpixel_window_px=1.5)
+    with pytest.raises(ValueError, match=r"tracking\.klt_subpixel_max_shift_px=0 must be > 0"):
+        LimoConfig().replace(klt_subpixel_max_shift_px=0)
 
 
 def test_flow_outliers_flags_features_moving_against_their_neighbours():

@@ -69,6 +69,23 @@ def test_poses_file_is_twelve_floats_per_line(tmp_path):
     lines = (tmp_path / "p.txt").read_text().splitlines()
     assert len(lines) == 5 and all(len(line.split()) == 12 for line in lines)
     np.testing.assert_allclose(read_poses(tmp_path / "p.txt"), poses, atol=1e-12)
+    (tmp_path / "short.txt").write_text("1 0 0 0 0 1 0 0 0 0 1\n")
+    with pytest.raises(KittiFormatError, match=r"short\.txt:1: expected 12 numbers per pose \(a 3x4 matrix\), got 11$"):
+        read_poses(tmp_path / "short.txt")
+    (tmp_path / "nan.txt").write_text("1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 nan 0 1 0 0 0 0 1 0\n")
+    with pytest.raises(KittiFormatError, match=r"nan\.txt:2: the pose holds NaN or infinite values; every number must be"):
+        read_poses(tmp_path / "nan.txt")
+
+
+def test_a_bad_optional_poses_file_is_left_out_with_its_reason(tmp_path):
+    seq_dir = _write_sequence(tmp_path)
+    (tmp_path / "poses" / "00.txt").write_text("1 0 0 0 0 1 0 0 0 0 1 0\n")
+    with pytest.raises(KittiFormatError, match=r"00\.txt: 1 poses but 3 frames"):
+        KittiSequence(seq_dir)
+    sequence = KittiSequence(seq_dir, poses_optional=True)
+    assert sequence.poses is None and len(sequence) == 3
+    assert sequence.poses_warning is not None and "1 poses but 3 frames" in sequence.poses_warning
+    assert KittiSequence(_write_sequence(tmp_path / "good"), poses_optional=True).poses_warning is None
 
 
 @pytest.mark.parametrize(
@@ -80,6 +97,7 @@ def test_poses_file_is_twelve_floats_per_line(tmp_path):
         (lambda s: (s / "labels_0" / "000000.png").unlink(), r"labels_0/000000\.png: frame missing"),
         (lambda s: (s / "calib.txt").unlink(), r"calib\.txt: calibration file not found"),
         (lambda s: (s / "calib.txt").write_text("P0: 1 2 3\nTr: 1 0 0 0 0 1 0 0 0 0 1 0\n"), r"calib\.txt:1: P0 needs 12"),
+        (lambda s: (s / "calib.txt").write_text("P0: nan" + " 1" * 11 + "\n"), r"calib\.txt:1: P0 holds NaN or infinite"),
         (lambda s: (s / "calib.txt").write_text("P0: " + " ".join(["1"] * 12) + "\n"), r"calib\.txt: no 'Tr:' line"),
         (lambda s: (s / "calib.txt").write_text("P0: a b\n"), r"calib\.txt:1: P0 holds a value that is not a number"),
         (lambda s: (s / "image_0" / "000000.png").write_bytes(b"not a png"), r"image_0/000000\.png: cannot decode"),
@@ -119,9 +137,9 @@ def test_missing_sequence_folder_is_named(tmp_path):
 
 def test_config_validation_names_the_value():
     with pytest.raises(ValueError, match=r"outlier_rejection_quantile=1\.5 must be in \[0, 1\]"):
-        LimoConfig(outlier_rejection_quantile=1.5)
+        LimoConfig().replace(outlier_rejection_quantile=1.5)
     with pytest.raises(ValueError, match=r"max_landmarks_far=-1 must be an integer >= 0"):
-        LimoConfig(max_landmarks_far=-1)
+        LimoConfig().replace(max_landmarks_far=-1)
     with pytest.raises(ValueError, match="unknown LimoConfig parameter"):
         LimoConfig().replace(delta=0.9)
     config = LimoConfig().replace(vegetation_weight=0.5, max_landmarks_near=999)

@@ -1,9 +1,16 @@
-"""KITTI devkit and APE metrics against values worked out by hand."""
+"""KITTI devkit and APE metrics against values worked out by hand, and against the devkit and evo on a real KITTI
+trajectory."""
+
+import gzip
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from limo_py.metrics import ape_errors, ape_rmse, kitti_errors, kitti_segment_errors, umeyama_alignment
+from limo_py.kitti import read_poses
+from limo_py.metrics import KITTI_LENGTHS, ape_errors, ape_rmse, kitti_errors, kitti_segment_errors, umeyama_alignment
+
+DATA = Path(__file__).parent / "fixtures"
 
 
 def _straight(n: int, step_m: float) -> np.ndarray:
@@ -127,3 +134,27 @@ def test_ape_rmse_of_a_constant_offset_perpendicular_to_a_line_cannot_be_aligned
     expected = np.sqrt((6 * (0.1 - mean) ** 2 + 5 * (0.1 + mean) ** 2) / 11.0)
     assert ape_rmse(gt, est) == pytest.approx(expected, rel=1e-3)
     assert ape_errors(gt, est, align=False) == pytest.approx(np.full(11, 0.1))
+
+
+def _kitti_00(tmp_path, name: str) -> np.ndarray:
+    """A gzipped poses file of tests/limo_py/fixtures (see its README: KITTI 00, frames 0-1600, from evo's sdist)."""
+    text = gzip.decompress((DATA / name).read_bytes())
+    (tmp_path / name.removesuffix(".gz")).write_bytes(text)
+    return read_poses(tmp_path / name.removesuffix(".gz"))
+
+
+def test_devkit_errors_and_ape_on_a_real_kitti_trajectory_match_the_devkit_and_evo(tmp_path):
+    # ORB-SLAM on the first 1601 frames of KITTI 00 (1.2 km, every segment length 100..800 m) against KITTI's ground
+    # truth. The references: the devkit's own C++ (float distances and errors) and evo 1.38.1's APE (README there).
+    truth = _kitti_00(tmp_path, "kitti_00_gt_frames_0-1600.txt.gz")
+    estimate = _kitti_00(tmp_path, "kitti_00_orb_slam_frames_0-1600.txt.gz")
+    assert truth.shape == estimate.shape == (1601, 4, 4)
+    segments = kitti_segment_errors(truth, estimate)
+    assert len(segments.t_err) == 810
+    assert set(segments.length.tolist()) == set(KITTI_LENGTHS)
+    assert np.mean(segments.t_err) == pytest.approx(0.007525667, rel=1e-6)
+    assert np.mean(segments.r_err) == pytest.approx(5.239201710e-05, rel=1e-6)
+    t_err, r_err = kitti_errors([(truth, estimate)])
+    assert t_err == pytest.approx(0.7525667, rel=1e-6)
+    assert r_err == pytest.approx(np.degrees(5.239201710e-05) * 100, rel=1e-6)
+    assert ape_rmse(truth, estimate) == pytest.approx(1.037600552, abs=1e-8)

@@ -49,11 +49,11 @@ def test_an_object_is_moving_when_its_edge_features_disagree_with_the_ego_motion
 @pytest.mark.parametrize(
     "changes, message",
     [
-        ({"moving_object_window_px": -1}, "moving_object_window_px=-1 must be >= 0"),
-        ({"moving_object_px": 0.0}, "moving_object_px=0.0 must be > 0"),
-        ({"moving_object_min_features": 0}, "moving_object_min_features=0 must be an integer > 0"),
+        ({"moving_object_window_px": -1}, "semantics.moving_object_window_px=-1 must be an integer >= 0"),
+        ({"moving_object_px": 0.0}, "semantics.moving_object_px=0.0 must be > 0"),
+        ({"moving_object_min_features": 0}, "semantics.moving_object_min_features=0 must be an integer >= 1"),
     ],
 )
 def test_moving_object_parameters_are_validated(changes: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
-        LimoConfig(**changes)
+        LimoConfig().replace(**changes)
