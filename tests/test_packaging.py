@@ -42,7 +42,7 @@ def test_the_wheel_ships_every_module_the_assets_and_the_zoo_configs(tmp_path: P
     site = tmp_path / "site"
     install = subprocess.run([*pip, "install", "--no-deps", "--target", str(site), str(wheel)], capture_output=True, text=True)
     assert install.returncode == 0, install.stderr[-2000:]
-    probe = "from sb3_aacher import zoo; print(zoo.ZOO_CONFIGS, zoo.add_default_config(['train', '--algo', 'aacher'])[-1])"
+    probe = "from sb3_aacher import zoo; print(zoo.ZOO_CONFIGS, zoo.default_config('aacher'))"
     env = {**os.environ, "PYTHONPATH": str(site)}
     run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]

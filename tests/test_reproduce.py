@@ -283,3 +283,15 @@ def test_replaying_an_old_runs_test_stream_gives_the_floor_its_final_test_measur
     assert {k: replayed[k] for k in measured} == measured  # the same episodes, replayed after the fact
     assert "floor_success" not in resumed
     assert main_guard(replay_floors.main, [str(tmp_path / "none.jsonl")]) == 2
+
+
+def test_smoke_runs_one_seed_of_one_short_epoch_into_its_own_folder(tmp_path: Path) -> None:
+    from benchmarks.reproduce import table_4_1
+
+    argv = ["--smoke", "--envs", "FetchReach-v4", "--settings", "DDPG+HER", "--executor", "serial", "--out", str(tmp_path)]
+    assert main_guard(table_4_1.main, argv) == 0
+    [record] = load_records(tmp_path / "table_4_1.jsonl")
+    assert (record["seed"], record["metrics"]["epochs_run"], record["metrics"]["env_steps"]) == (0, 1, [100])
+    assert record["metrics"]["final"]["episodes"] == table_4_1.SMOKE["test_episodes"]
+    assert "(1 seed, 1 epochs, 100 steps" in (tmp_path / "table_4_1.md").read_text()
+    assert main_guard(table_4_1.main, [*argv, "--write-docs"]) == 2

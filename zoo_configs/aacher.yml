@@ -1,4 +1,4 @@
-# AACHER with the dissertation's setup (section 4.8.2; SPEC section 1), in rl-zoo3's format.
+# AACHER with the dissertation's setup (sections 4.7 and 4.8.2), in rl-zoo3's format.
 # Train:  aacher-zoo train --algo aacher --env FetchPush-v4 -conf zoo_configs/aacher.yml [--variant A20C20]
 # The defaults below are A10C10; --variant A{D}C{P} sets n_actors/n_critics (A1C1 is baselines' DDPG+HER).
 #

@@ -1,4 +1,4 @@
-# DDPG+HER with OpenAI baselines' defaults (SPEC section 2; Table 3.1, column DDPG+HER), for the `ddpg_her`
+# DDPG+HER with OpenAI baselines' defaults (the dissertation's section 3.5; Table 3.1, column DDPG+HER), for the `ddpg_her`
 # algorithm of aacher-zoo (baselines DDPG+HER: AACHER with one actor and one critic, action L2 and clipped target):
 #   aacher-zoo train --algo ddpg_her --env FetchPush-v4 -conf zoo_configs/ddpg_her.yml
 # An epoch is n_cycles x [2 episodes of 50 steps per env (train_freq 100 steps), then 40 gradient steps];

@@ -190,6 +190,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--test-episodes", type=int, default=50, help="test episodes per test (default 50)")
     parser.add_argument("--final-episodes", type=int, default=100, help="test episodes after the run (default 100)")
     args = parser.parse_args(argv)
+    out, pages = resolve_outputs(args, "beyond_fetchpush", SMOKE)
     seeds = parse_seeds(args.seeds)
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
     if not settings or set(settings) - set(SETTINGS):
@@ -204,7 +205,6 @@ def main(argv: Sequence[str] | None = None) -> None:
             "a multiple of --epoch-steps"
         )
 
-    out, pages = resolve_outputs(args, "beyond_fetchpush", SMOKE)
     results = out / "beyond_fetchpush.jsonl"
     floor = floors([ENV_ID], out / "floors.json")[ENV_ID]
     if not args.report_only:

@@ -285,6 +285,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         help="off-policy batch x --n-envs, as the authors' MPI gradient averaging (settings get the suffix ' (MPI batch)')",
     )
     args = parser.parse_args(argv)
+    out, pages = resolve_outputs(args, "table_3_2", SMOKE)
     seeds, envs = parse_seeds(args.seeds), parse_envs(args.envs)
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
     if not settings or set(settings) - set(SETTINGS):
@@ -293,7 +294,6 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.n_batches is not None and args.n_batches < 0:
         raise UsageError(f"--n-batches {args.n_batches}: must be >= 0")
 
-    out, pages = resolve_outputs(args, "table_3_2", SMOKE)
     results = out / "table_3_2.jsonl"
     env_floors = floors(envs, out / "floors.json")
     specs = [build_specs(setting, env_id, args) for env_id in envs for setting in settings]

@@ -259,6 +259,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         "--mpi-batch", action="store_true", help="batch size x workers, as the authors' MPI gradient averaging"
     )
     args = parser.parse_args(argv)
+    out, pages = resolve_outputs(args, "table_4_1", SMOKE)
     seeds, envs = parse_seeds(args.seeds), parse_envs(args.envs)
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
     if not settings or set(settings) - set(SETTINGS):
@@ -270,7 +271,6 @@ def main(argv: Sequence[str] | None = None) -> None:
     check_positive(epochs=args.epochs, workers=args.workers, n_cycles=args.n_cycles, test_episodes=args.test_episodes)
     check_positive(**{f"n_envs {n}": n for n in budgets})
 
-    out, pages = resolve_outputs(args, "table_4_1", SMOKE)
     results = out / "table_4_1.jsonl"
     env_floors = floors(envs, out / "floors.json")
     specs = [build_spec(s, env_id, n, args) for n in budgets for env_id in envs for s in settings]

@@ -1,4 +1,5 @@
-"""AACHER's update is the maths of SPEC section 1: checked against SB3 DDPG and against a plain loop implementation."""
+"""AACHER's update is the maths of the dissertation's section 4.7: checked against SB3 DDPG and against a plain loop
+implementation."""
 
 from __future__ import annotations
 
@@ -88,10 +89,46 @@ def test_load_member_copies_a_plain_mlp_exactly():
         ens.load_member(0, nn.Sequential(nn.Linear(6, 2)))
 
 
-def test_members_are_initialised_independently():
-    ens = EnsembleMLP(3, 6, 1, [16], nn.ReLU)
-    w = ens.linear_layers[0].weight
-    assert not th.equal(w[0], w[1]) and not th.equal(w[1], w[2])
+@pytest.mark.parametrize("weight_init", ["default", "xavier_uniform"])
+def test_members_are_initialised_independently(weight_init):
+    """Every member of every layer is its own draw from nn.Linear's (or baselines' Xavier) distribution: members that
+    shared an initialisation, a seed or a fan-in would be equal, correlated or scaled wrongly."""
+    n = 4
+    th.manual_seed(0)
+    ens = EnsembleMLP(n, 64, 8, [128, 64], nn.ReLU, weight_init=weight_init)
+    off_diagonal = ~th.eye(n, dtype=th.bool)
+    for layer in ens.linear_layers:
+        fan_in, fan_out = layer.in_features, layer.out_features
+        # nn.Linear: weights and biases uniform in +-1/sqrt(fan_in); Xavier: weights in +-sqrt(6/(in+out)), biases 0
+        bound = 1 / np.sqrt(fan_in) if weight_init == "default" else np.sqrt(6 / (fan_in + fan_out))
+        weights = layer.weight.detach().reshape(n, -1)
+        assert weights.abs().max() <= bound
+        # a uniform draw on [-b, b] has std b/sqrt(3); >= 512 values per member put the sample std within 10 %
+        np.testing.assert_allclose(weights.std(dim=1).numpy(), bound / np.sqrt(3), rtol=0.1)
+        assert th.corrcoef(weights)[off_diagonal].abs().max() < 0.2  # no member is a copy or a function of another
+        biases = layer.bias.detach().reshape(n, -1)
+        if weight_init == "default":
+            assert biases.abs().max() <= 1 / np.sqrt(fan_in)
+            assert all(not th.equal(biases[i], biases[j]) for i in range(n) for j in range(n) if i != j)
+        else:
+            assert th.count_nonzero(biases) == 0
+
+
+def test_aacher_members_differ_targets_start_as_copies_and_the_seed_decides():
+    def weights(model: AACHER) -> dict[str, th.Tensor]:
+        return {k: v.clone() for k, v in model.policy.state_dict().items()}
+
+    model = AACHER("MlpPolicy", BoxEnv(), n_actors=3, n_critics=4, policy_kwargs=dict(net_arch=ARCH), seed=0)
+    for ens in (model.actor.mu, model.critic.q_net):
+        for layer in ens.linear_layers:
+            w = layer.weight.detach()
+            assert all(not th.equal(w[i], w[j]) for i in range(ens.n_members) for j in range(i))
+    for net, target in ((model.actor, model.actor_target), (model.critic, model.critic_target)):
+        assert all(th.equal(a, b) for a, b in zip(net.parameters(), target.parameters(), strict=True))
+    again = AACHER("MlpPolicy", BoxEnv(), n_actors=3, n_critics=4, policy_kwargs=dict(net_arch=ARCH), seed=0)
+    other = AACHER("MlpPolicy", BoxEnv(), n_actors=3, n_critics=4, policy_kwargs=dict(net_arch=ARCH), seed=1)
+    assert all(th.equal(weights(model)[k], v) for k, v in weights(again).items())
+    assert not any(th.equal(weights(model)[k], v) for k, v in weights(other).items() if "weight" in k)
 
 
 def test_a1c1_equals_sb3_ddpg():
@@ -131,7 +168,7 @@ def test_a1c1_equals_sb3_ddpg():
 
 
 class LoopAACHER:
-    """SPEC section 1 written out with Python lists of independent nn.Linear MLPs: the reference for the ensemble."""
+    """Section 4.7 written out with Python lists of independent nn.Linear MLPs: the reference for the ensemble."""
 
     def __init__(self, model: AACHER, action_l2: float, clip_return: bool):
         def unpack(ens: EnsembleMLP) -> list[nn.Sequential]:

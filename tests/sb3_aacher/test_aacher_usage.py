@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import copy
+
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import HerReplayBuffer
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -39,8 +42,37 @@ def test_her_vec_env_save_load_round_trip(tmp_path):
     assert loaded.actor.mu.n_members == 3 and loaded.critic.q_net.n_members == 2
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], actions)
     loaded.load_replay_buffer(tmp_path / "buffer")
+    # Everything training continues from is restored exactly: networks, targets and both Adam states.
+    assert_same_training_state(loaded, model)
+
+    # So one more gradient step on the same batch gives the same networks, with or without the save and load.
+    for m in (model, loaded):
+        m.set_logger(configure(None, []))
+        np.random.seed(7)  # the HER buffer samples with numpy's global generator
+        th.manual_seed(7)
+        m.train(gradient_steps=1, batch_size=32)
+    assert_same_training_state(loaded, model)
+    assert loaded.logger.name_to_value["train/critic_loss"] == model.logger.name_to_value["train/critic_loss"]
+
     loaded.learn(50, reset_num_timesteps=False)  # the loaded model trains on where it stopped
     assert loaded.num_timesteps == 350
+
+
+def assert_same_training_state(a: AACHER, b: AACHER) -> None:
+    """Bit-equal actors, critics, their targets and their optimisers' states (Adam's step counts and moments)."""
+    for name in ("actor", "actor_target", "critic", "critic_target"):
+        left, right = getattr(a, name).state_dict(), getattr(b, name).state_dict()
+        assert left.keys() == right.keys()
+        for key in left:
+            assert th.equal(left[key], right[key]), f"{name}.{key} differs"
+    for name in ("actor", "critic"):
+        left, right = getattr(a, name).optimizer.state_dict(), getattr(b, name).optimizer.state_dict()
+        assert left["param_groups"] == right["param_groups"]
+        assert left["state"].keys() == right["state"].keys() and left["state"], f"{name}'s optimiser has no state"
+        for index, state in left["state"].items():
+            assert state.keys() == right["state"][index].keys()
+            for key, value in state.items():
+                assert th.equal(value, right["state"][index][key]), f"{name} optimiser state {index}.{key} differs"
 
 
 def test_predict_is_the_average_of_the_actors():
@@ -99,14 +131,24 @@ def test_noise_eps_is_gaussian_in_the_scaled_space():
     assert np.std(scaled_deviation) == pytest.approx(0.2, rel=0.15)  # clipping at the bounds shrinks it a little
 
 
-def test_with_random_actions_works_for_other_algorithms():
+@pytest.mark.parametrize("random_eps", [1.0, 0.0])
+def test_with_random_actions_works_for_other_algorithms(random_eps):
+    """TD3 with random_eps 1 executes exactly the action space's uniform draws, with random_eps 0 only its policy."""
     from stable_baselines3 import TD3
 
     cls = with_random_actions(TD3)
     assert with_random_actions(TD3) is cls
-    model = cls("MlpPolicy", RecordingEnv(), random_eps=1.0, learning_starts=0, gradient_steps=0, seed=0)
+    env = RecordingEnv()
+    model = cls("MlpPolicy", env, random_eps=random_eps, learning_starts=0, gradient_steps=0, seed=0)
+    draws = copy.deepcopy(model.action_space)  # the seeded space the random actions are drawn from, before any draw
     model.learn(200)
-    assert model.random_eps == 1.0
+    actions = np.array(env.actions)
+    policy_action, _ = model.predict(np.zeros(3, np.float32), deterministic=True)  # no training: the same every step
+    if random_eps == 1.0:
+        np.testing.assert_array_equal(actions, np.array([draws.sample() for _ in range(200)]))
+        assert not np.isclose(actions, policy_action).all(axis=1).any()
+    else:
+        np.testing.assert_allclose(actions, np.tile(policy_action, (200, 1)), rtol=1e-6)
     with pytest.raises(ValueError, match="OffPolicyAlgorithm"):
         with_random_actions(int)
 

@@ -1,4 +1,4 @@
-"""One torch thread per process unless the user asks for more: the helper, aacher-demo and aacher-zoo."""
+"""One torch thread per process unless the user asks for more: the helper and aacher-demo (aacher-zoo: test_zoo.py)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import torch as th
 
 from sb3_aacher.common.threads import set_torch_threads, torch_threads
 from sb3_aacher.demo import main as demo_main
-from sb3_aacher.zoo import add_num_threads
 
 
 @pytest.fixture
@@ -35,15 +34,6 @@ def test_omp_num_threads_and_an_explicit_request_win(monkeypatch, restore_thread
 def test_bad_thread_counts_are_refused(bad):
     with pytest.raises(ValueError, match="num_threads"):
         torch_threads(bad)
-
-
-def test_aacher_zoo_asks_rl_zoo_for_one_thread_unless_told(monkeypatch):
-    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
-    assert add_num_threads(["train", "--algo", "aacher"]) == ["train", "--algo", "aacher", "--num-threads", "1"]
-    assert add_num_threads(["train", "--num-threads", "4"]) == ["train", "--num-threads", "4"]
-    assert add_num_threads(["enjoy", "--num-threads=2"]) == ["enjoy", "--num-threads=2"]
-    monkeypatch.setenv("OMP_NUM_THREADS", "2")
-    assert add_num_threads(["enjoy", "--algo", "aacher"])[-2:] == ["--num-threads", "2"]
 
 
 def test_aacher_demo_refuses_zero_threads(capsys):
