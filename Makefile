@@ -16,6 +16,9 @@ $(STAMP): pyproject.toml constraints.txt
 	@if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
 		dpkg -s libosmesa6 libusb-1.0-0 >/dev/null 2>&1 || \
 		(apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libosmesa6 libusb-1.0-0 >/dev/null); \
+		dpkg -s ros-core python3-rospy python3-sensor-msgs python3-trajectory-msgs python3-std-msgs >/dev/null 2>&1 || \
+		(apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq ros-core python3-rospy python3-sensor-msgs python3-trajectory-msgs python3-std-msgs >/dev/null) || \
+		echo "ROS 1 (Debian's ros-core, python3-rospy) is not installable here: the ROS tests will skip"; \
 	fi
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip

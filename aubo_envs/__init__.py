@@ -13,6 +13,7 @@ id                           task
 ===========================  ==========================================================================================
 
 All episodes last 50 steps of 50 ms. Every constructor argument can be passed through ``gymnasium.make(id, **kwargs)``.
+AuboReach also runs on a robot over ROS 1: ``backend=aubo_envs.ros.RosJointBackend(...)`` (see :mod:`aubo_envs.ros`).
 """
 
 import gymnasium

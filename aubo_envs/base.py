@@ -22,7 +22,7 @@ class AuboGoalEnv(GoalEnv):
     Subclasses implement the task through :meth:`_reset_task`, :meth:`_apply_action`, :meth:`_get_obs`,
     :meth:`compute_reward` and :meth:`_task_state` / :meth:`_set_task_state`, and talk to the arm only through
     ``self.backend`` (a :class:`~aubo_envs.robot.JointBackend`). ``self.kinematics`` answers kinematic questions on
-    a private copy of the model, so it works whatever the backend is.
+    a private copy of the model, so it works whatever the backend is. :meth:`close` closes the backend too.
 
     :param asset: the MJCF scene in ``aubo_envs/assets``
     :param init_kwargs: the subclass's constructor arguments, kept to rebuild the environment when it is unpickled
@@ -33,7 +33,7 @@ class AuboGoalEnv(GoalEnv):
     :param backend: the robot that executes joint targets; ``None`` builds the MuJoCo simulation of the scene
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": round(1.0 / (FRAME_SKIP * 0.002))}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": round(1.0 / (FRAME_SKIP * 0.002))}
 
     def __init__(
         self,
@@ -57,7 +57,7 @@ class AuboGoalEnv(GoalEnv):
             raise ValueError(f"{width=}, {height=} exceed the model's offscreen buffer; use at most 1280 x 960")
         self.width, self.height, self.camera = width, height, camera
         self.kinematics = ArmKinematics(model=self.model)
-        self.backend = (
+        self.backend: JointBackend = (
             backend if backend is not None else MujocoBackend(model=self.model, joint_names=JOINT_NAMES, frame_skip=FRAME_SKIP)
         )
         if tuple(self.backend.joint_names) != JOINT_NAMES:
@@ -117,9 +117,11 @@ class AuboGoalEnv(GoalEnv):
         return self._renderer.render()
 
     def close(self) -> None:
+        """Close the renderer and the backend (a robot connection stops the arm and disconnects)."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        self.backend.close()
 
     # --- the parts a task provides ---------------------------------------------------------------------------------
 
@@ -147,34 +149,36 @@ class AuboGoalEnv(GoalEnv):
     # --- rendering and pickling ------------------------------------------------------------------------------------
 
     def _scene_data(self) -> mujoco.MjData:
-        """The state to draw: the simulation itself, or for another backend the model posed at the measured joints."""
+        """The state to draw, on the kinematics' copy: the whole simulated scene, or the model posed at the measured
+        joints for another backend."""
+        data = self.kinematics.data
         if isinstance(self.backend, MujocoBackend):
-            return self.backend.data
-        self.kinematics.site_pose(self.joint_state.positions)
-        return self.kinematics.data
+            data.qpos[:] = self.backend.scene_positions()
+        else:
+            self.kinematics.site_pose(self.joint_state.positions)
+        # mj_forward also places the cameras and lights, which mj_kinematics leaves alone.
+        mujoco.mj_forward(self.model, data)
+        return data
 
     def __getstate__(self) -> dict[str, Any]:
         # MjModel, MjData and the renderer do not pickle: keep what rebuilds the environment in exactly this state.
-        state = {
+        # Another backend travels in init_kwargs, and one holding a live robot connection refuses to be pickled.
+        state: dict[str, Any] = {
             "init_kwargs": self._init_kwargs,
             "np_random_state": None if self._np_random is None else self._np_random.bit_generator.state,
             "joint_state": self.joint_state,
             "task": self._task_state(),
         }
         if isinstance(self.backend, MujocoBackend):
-            size = mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_INTEGRATION)
-            physics = np.zeros(size)
-            mujoco.mj_getState(self.model, self.backend.data, physics, mujoco.mjtState.mjSTATE_INTEGRATION)
-            state["physics"] = physics
+            state["physics"] = self.backend.get_state()
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__init__(**state["init_kwargs"])
+        type(self).__init__(self, **state["init_kwargs"])
         if state["np_random_state"] is not None:
             self._np_random = np.random.Generator(np.random.PCG64())
             self._np_random.bit_generator.state = state["np_random_state"]
         self.joint_state = state["joint_state"]
         self._set_task_state(state["task"])
-        if "physics" in state:
-            mujoco.mj_setState(self.model, self.backend.data, state["physics"], mujoco.mjtState.mjSTATE_INTEGRATION)
-            mujoco.mj_forward(self.model, self.backend.data)
+        if "physics" in state and isinstance(self.backend, MujocoBackend):
+            self.backend.set_state(state["physics"])

@@ -8,6 +8,7 @@ import numpy as np
 from gymnasium import spaces
 
 from aubo_envs.base import AuboGoalEnv
+from aubo_envs.robot import MujocoBackend
 
 #: Orientation the tool keeps (columns: tool x, y, z in the world): the finger points along +x, at the door.
 TOOL_ROTATION = np.column_stack([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
@@ -78,10 +79,10 @@ class DoorOpeningEnv(AuboGoalEnv):
             camera=camera,
             backend=None,
         )
+        assert isinstance(self.backend, MujocoBackend)  # built by the base class from backend=None
+        self._simulation: MujocoBackend = self.backend
         self.reward_type, self.angle_tolerance = reward_type, angle_tolerance
         self.target_range, self.max_tip_step = (float(low), float(high)), max_tip_step
-        hinge = self.model.joint("door_hinge")
-        self._hinge_qpos, self._hinge_dof = hinge.qposadr[0], hinge.dofadr[0]
         self._door_origin = self.model.body("door").pos.copy()
         self._handle_local = self.model.site("handle").pos.copy()
         self._target_marker = self.model.site("target_handle").id
@@ -115,7 +116,7 @@ class DoorOpeningEnv(AuboGoalEnv):
     @property
     def door_angle(self) -> float:
         """:return: the hinge angle in rad (0 closed, positive open)"""
-        return float(self.backend.data.qpos[self._hinge_qpos])
+        return self._simulation.read_joint("door_hinge")[0]
 
     def handle_position(self, door_angle: float) -> np.ndarray:
         """
@@ -151,9 +152,9 @@ class DoorOpeningEnv(AuboGoalEnv):
 
     def _get_obs(self) -> dict[str, np.ndarray]:
         tip, _ = self.kinematics.site_pose(self.joint_state.positions)
-        angle = self.door_angle
+        angle, angular_velocity = self._simulation.read_joint("door_hinge")
         handle = self.handle_position(angle)
-        door = np.array([angle, self.backend.data.qvel[self._hinge_dof]])
+        door = np.array([angle, angular_velocity])
         return {
             "observation": np.concatenate(
                 [tip, self.joint_state.positions, self.joint_state.velocities, door, handle, handle - tip]

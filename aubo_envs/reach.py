@@ -34,8 +34,9 @@ class AuboReachEnv(AuboGoalEnv):
     :param action_mode: ``"delta"``: the joint targets move by ``joint_step * action`` (the authors' random
         variant); ``"absolute"``: the joint targets are ``1.7 * action`` (the authors' fixed variant)
     :param reward_type: ``"sparse"`` or ``"dense"``
-    :param joint_step: largest target change per step in ``"delta"`` mode, in rad. The authors' code used 0.05, with
-        which 50 steps cannot cross the 3.4 rad range; the default 0.1 reaches every random goal in time.
+    :param joint_step: largest target change per step in ``"delta"`` mode, in rad. The authors' env added
+        ``0.05 * a`` with ``a`` in [-1.7, 1.7] unclipped, i.e. up to 0.085 rad: pass 0.085 for their setting. Both it
+        and the default 0.1 cross the 3.4 rad range within 50 steps.
     :param distance_threshold: success radius in rad
     :param render_mode: ``None`` or ``"rgb_array"``
     :param width: rendered image width in pixels

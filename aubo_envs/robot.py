@@ -1,9 +1,9 @@
 """
 The seam between the tasks and the robot: joint targets in, joint states out.
 
-The tasks only call :class:`JointBackend`. :class:`MujocoBackend` is the simulated Aubo i5; a backend for the real arm
-(ROS/MoveIt executing each joint target, then reading ``/joint_states``) implements the same members and drops in
-without touching the task logic.
+The tasks only call :class:`JointBackend`. :class:`MujocoBackend` is the simulated Aubo i5;
+:class:`aubo_envs.ros.RosJointBackend` drives a real arm (or ``aubo-sim-node``) over ROS 1 with the same members, so it
+drops in without touching the task logic.
 """
 
 from __future__ import annotations
@@ -74,6 +74,9 @@ class JointBackend(Protocol):
         :return: the joint state at the end of the period
         """
 
+    def close(self) -> None:
+        """Release the robot (stop it and close the connection); calling it twice is harmless."""
+
 
 class MujocoBackend:
     """
@@ -112,6 +115,58 @@ class MujocoBackend:
     def read(self) -> JointState:
         """:return: the current joint state (copies, safe to keep)"""
         return JointState(self.data.qpos[self._qpos_ids].copy(), self.data.qvel[self._dof_ids].copy())
+
+    def read_joint(self, name: str) -> tuple[float, float]:
+        """
+        Any one-degree-of-freedom joint of the simulated scene, controlled or not (the door's hinge).
+
+        :param name: the joint's name in the model
+        :return: its position and velocity
+        """
+        joint = self.model.joint(name)
+        return float(self.data.qpos[joint.qposadr[0]]), float(self.data.qvel[joint.dofadr[0]])
+
+    def scene_positions(self) -> np.ndarray:
+        """:return: a copy of every joint position of the scene (``qpos``), to draw it"""
+        return self.data.qpos.copy()
+
+    def get_state(self) -> np.ndarray:
+        """:return: MuJoCo's full integration state (time, positions, velocities, set-points, ...), for pickling"""
+        state = np.zeros(mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_INTEGRATION))
+        mujoco.mj_getState(self.model, self.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        return state
+
+    def set_state(self, state: np.ndarray) -> None:
+        """
+        Continue from a state that :meth:`get_state` returned.
+
+        :param state: the integration state
+        """
+        mujoco.mj_setState(self.model, self.data, np.asarray(state, dtype=np.float64), mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(self.model, self.data)
+
+    def servo_step(self, setpoints: np.ndarray) -> None:
+        """
+        One physics step with the servo set-points at ``setpoints`` (a trajectory executor such as ``aubo-sim-node``
+        moves them itself, physics step by physics step).
+
+        :param setpoints: one set-point per controlled joint in rad
+        """
+        self.data.ctrl[self._actuator_ids] = setpoints
+        mujoco.mj_step(self.model, self.data)
+
+    @property
+    def setpoints(self) -> np.ndarray:
+        """:return: a copy of the servo set-points of the controlled joints in rad"""
+        return self.data.ctrl[self._actuator_ids].copy()
+
+    @property
+    def time(self) -> float:
+        """:return: simulated seconds since the last :meth:`reset`"""
+        return float(self.data.time)
+
+    def close(self) -> None:
+        """Nothing to release: the simulation is freed with the object."""
 
     def reset(self, positions: np.ndarray) -> JointState:
         """

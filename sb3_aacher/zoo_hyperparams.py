@@ -49,9 +49,6 @@ def sample_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_a
         if not isinstance(gene, FloatGene):
             raise TypeError(f"gene {gene.name!r} of ga-tune's ddpg_her space is {gene.kind}, the sampler takes floats")
         params[gene.name] = trial.suggest_float(gene.name, gene.low, gene.high, step=gene.step)
-    if params["gamma"] >= 1.0:
-        # AACHER's TD-target bound -1/(1-gamma) is undefined at gamma 1 (the grid's top): no score, not a crash
-        raise optuna.TrialPruned(f"gamma={params['gamma']} leaves the TD-target bound -1/(1-gamma) undefined")
     return convert_params(params)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 from typing import Any, ClassVar, TypeVar
 
@@ -22,11 +23,30 @@ from sb3_aacher.exploration import RandomActionMixin, check_probability, resolve
 
 SelfAACHER = TypeVar("SelfAACHER", bound="AACHER")
 
+#: how the target critics are combined in the TD target: the paper's average, or REDQ's minimum over a random subset
+TARGET_REDUCTIONS = ("mean", "min_subset")
+
 
 def _check_count(name: str, value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
         raise ValueError(f"{name}={value!r} must be an integer >= 1")
     return int(value)
+
+
+def _check_target_critics(target_reduction: Any, n_target_critics: Any, n_critics: int) -> int | None:
+    """Return ``n_target_critics`` if it fits ``target_reduction`` and ``n_critics``, else raise a ``ValueError``."""
+    if target_reduction not in TARGET_REDUCTIONS:
+        raise ValueError(f"{target_reduction=} must be one of {', '.join(map(repr, TARGET_REDUCTIONS))}")
+    if target_reduction == "mean":
+        if n_target_critics is not None:
+            raise ValueError(f"{n_target_critics=} is only used with target_reduction='min_subset', got {target_reduction=}")
+        return None
+    if n_target_critics is None:
+        raise ValueError(f"target_reduction='min_subset' needs n_target_critics, an integer in [1, {n_critics}]")
+    integer = isinstance(n_target_critics, numbers.Integral) and not isinstance(n_target_critics, bool)
+    if not (integer and 1 <= int(n_target_critics) <= n_critics):
+        raise ValueError(f"{n_target_critics=} must be in [1, {n_critics}]")
+    return int(n_target_critics)
 
 
 def _check_spaces(env: Any) -> None:
@@ -65,6 +85,13 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
     its ``polyak = 1 - tau``: ``target_update_interval=n_batches``). ``simultaneous_gradients=True`` is the authors'
     order of the two losses: both gradients from the parameters before either step.
 
+    ``target_reduction="min_subset"`` replaces ``Q'_avg`` in the TD target by REDQ's in-target minimum: the minimum over
+    ``n_target_critics`` target critics drawn at random at each gradient step (Chen et al., "Randomized Ensembled Double
+    Q-Learning: Learning Fast Without a Model", ICLR 2021, arXiv 2101.05982; with HER and a bounded target Q, i.e.
+    ``clip_return``: Hiraoka, "Efficient Sparse-Reward Goal-Conditioned Reinforcement Learning with a High Replay Ratio
+    and Regularization", 2023, arXiv 2312.05787). The subsets come from the model's own generator, seeded with
+    ``seed`` and saved with the model. The actor loss keeps the mean of all critics, as in REDQ.
+
     :param policy: the policy model (``MlpPolicy`` or ``MultiInputPolicy``)
     :param env: the environment to learn from (if registered in Gym, can be str)
     :param learning_rate: Adam learning rate of actors and critics, constant or a schedule of the remaining progress
@@ -81,6 +108,10 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
     :param gradient_steps: gradient steps after each rollout (``-1``: as many as env steps collected)
     :param n_actors: number of actors D
     :param n_critics: number of critics P
+    :param target_reduction: how the target critics enter the TD target: ``"mean"`` (the paper: their average) or
+        ``"min_subset"`` (REDQ: the minimum over ``n_target_critics`` of them, drawn at random at each gradient step)
+    :param n_target_critics: M, the number of target critics in the minimum of ``"min_subset"`` (REDQ: 2 of 10), in
+        ``[1, n_critics]``: M = 1 is one random critic, M = ``n_critics`` the minimum over all; only with ``"min_subset"``
     :param action_l2: weight of the penalty on the squared (scaled) average action in the actor loss
     :param clip_return: clip the TD target to ``[-1/(1-gamma), 0]``, valid for rewards in [-1, 0] as in HER tasks
     :param simultaneous_gradients: take the actor's gradient from the critics before their step, as the authors' code
@@ -106,11 +137,19 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
         "MlpPolicy": MlpPolicy,
         "MultiInputPolicy": MultiInputPolicy,
     }
-    policy: AACHERPolicy
-    actor: EnsembleActor
-    actor_target: EnsembleActor
-    critic: EnsembleCritic
-    critic_target: EnsembleCritic
+    # The ensembles stand in for TD3's single actor and twin critics.
+    policy: AACHERPolicy  # type: ignore[assignment]
+    actor: EnsembleActor  # type: ignore[assignment]
+    actor_target: EnsembleActor  # type: ignore[assignment]
+    critic: EnsembleCritic  # type: ignore[assignment]
+    critic_target: EnsembleCritic  # type: ignore[assignment]
+    target_update_interval: int
+    target_reduction: str
+    n_target_critics: int | None
+    action_l2: float
+    clip_return: bool
+    simultaneous_gradients: bool
+    _target_critics_rng: np.random.Generator
 
     def __init__(
         self,
@@ -130,6 +169,8 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
         gradient_steps: int = 1,
         n_actors: int = 10,
         n_critics: int = 10,
+        target_reduction: str = "mean",
+        n_target_critics: int | None = None,
         action_l2: float = 1.0,
         clip_return: bool = False,
         simultaneous_gradients: bool = False,
@@ -156,6 +197,11 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
             if not isinstance(flag, bool):
                 raise ValueError(f"{name}={flag!r} must be True or False")
         self.target_update_interval = _check_count("target_update_interval", target_update_interval)
+        self.target_reduction = target_reduction
+        self.n_target_critics = _check_target_critics(target_reduction, n_target_critics, self.n_critics)
+        # REDQ's subsets come from a generator of the model's own, so they neither shift nor depend on the global draws
+        # (the HER buffer's, SB3's); it is pickled with the model, so a loaded model continues the same draws.
+        self._target_critics_rng = np.random.default_rng(seed)
         self.action_l2 = float(action_l2)
         self.clip_return = clip_return
         self.simultaneous_gradients = simultaneous_gradients
@@ -209,8 +255,9 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
-        # Without a positive reward the return lies in [-1/(1-gamma), 0] (baselines' clip_return with clip_pos_returns).
-        clip_low = -1.0 / (1.0 - self.gamma)
+        # Without a positive reward the return lies in [-1/(1-gamma), 0] (baselines' clip_return with clip_pos_returns);
+        # gamma = 1 (on the GA's grid) leaves it unbounded below.
+        clip_low = -1.0 / (1.0 - self.gamma) if self.gamma < 1.0 else -math.inf
         # The actor loss is differentiated for the actor's trainable parameters only, so the critics' requires_grad
         # flags (a user's frozen layers included) are never touched and the critics' weights get no gradient from it.
         actor_params = [p for group in self.actor.optimizer.param_groups for p in group["params"] if p.requires_grad]
@@ -221,10 +268,15 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
             discounts = data.discounts if data.discounts is not None else self.gamma
 
-            # TD target from the averaged target actors and the averaged target critics.
+            # TD target from the averaged target actors and the averaged target critics (or REDQ's minimum).
             with th.no_grad():
                 next_actions = self.actor_target(data.next_observations)
-                next_q = self.critic_target(data.next_observations, next_actions)
+                if self.target_reduction == "mean":
+                    next_q = self.critic_target(data.next_observations, next_actions)
+                else:  # REDQ: the minimum over M target critics drawn afresh at every gradient step; only they are run
+                    drawn = self._target_critics_rng.choice(self.n_critics, size=self.n_target_critics, replace=False)
+                    members = th.as_tensor(drawn, device=self.device)
+                    next_q = self.critic_target.all_q_values(data.next_observations, next_actions, members).min(dim=0).values
                 target_q = data.rewards + (1 - data.dones) * discounts * next_q
                 if self.clip_return:
                     target_q = target_q.clamp(clip_low, 0.0)
@@ -262,8 +314,8 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
     @th.no_grad()
     def _polyak_update(self) -> None:
         """``target <- (1 - tau) * target + tau * online`` for every actor and critic, in one fused pass."""
-        online = [*self.critic.parameters(), *self.actor.parameters()]
-        targets = [*self.critic_target.parameters(), *self.actor_target.parameters()]
+        online: list[th.Tensor] = [*self.critic.parameters(), *self.actor.parameters()]
+        targets: list[th.Tensor] = [*self.critic_target.parameters(), *self.actor_target.parameters()]
         th._foreach_lerp_(targets, online, self.tau)
 
     def learn(

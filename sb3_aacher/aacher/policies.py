@@ -147,11 +147,12 @@ class EnsembleCritic(BaseModel):
             n_critics, features_dim + action_dim, 1, net_arch, activation_fn, layer_norm, weight_init=weight_init
         )
 
-    def all_q_values(self, obs: PyTorchObs, actions: th.Tensor) -> th.Tensor:
-        """:return: every member's Q-value, ``(P, B, 1)``"""
+    def all_q_values(self, obs: PyTorchObs, actions: th.Tensor, members: th.Tensor | None = None) -> th.Tensor:
+        """:param members: indices of the critics to evaluate (``None``: all P)
+        :return: the Q-value of every critic evaluated, ``(P, B, 1)`` or ``(len(members), B, 1)``"""
         with th.set_grad_enabled(not self.share_features_extractor):
             features = self.extract_features(obs, self.features_extractor)
-        return self.q_net(th.cat([features, actions], dim=1))
+        return self.q_net(th.cat([features, actions], dim=1), members)
 
     def forward(self, obs: PyTorchObs, actions: th.Tensor) -> th.Tensor:
         return self.all_q_values(obs, actions).mean(dim=0)
@@ -248,7 +249,7 @@ class AACHERPolicy(BasePolicy):
         self.actor = self.make_actor()
         self.actor_target = self.make_actor()
         self.actor_target.load_state_dict(self.actor.state_dict())
-        self.actor.optimizer = self.optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.actor.optimizer = self.optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
 
         if self.share_features_extractor:
             self.critic = self.make_critic(self.actor.features_extractor)
@@ -259,7 +260,7 @@ class AACHERPolicy(BasePolicy):
             self.critic_target = self.make_critic()
             critic_parameters = list(self.critic.parameters())
         self.critic_target.load_state_dict(self.critic.state_dict())
-        self.critic.optimizer = self.optimizer_class(critic_parameters, lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.critic.optimizer = self.optimizer_class(critic_parameters, lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
 
         self.actor_target.set_training_mode(False)
         self.critic_target.set_training_mode(False)

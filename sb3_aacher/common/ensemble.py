@@ -2,7 +2,8 @@
 
 The member dimension leads every weight, ``(E, in, out)``, so one ``baddbmm`` evaluates a layer of all members.
 When all members read the same input (the critics of AACHER read one ``(s, a)`` batch, the actors one ``s``
-batch), that input is broadcast over the member dimension. Members never share weights.
+batch), that input is broadcast over the member dimension. Members never share weights. A subset of the members can
+be evaluated on its own (``members=``), as REDQ's target evaluates only the critics it drew.
 """
 
 from __future__ import annotations
@@ -56,13 +57,15 @@ class EnsembleLinear(nn.Module):
         nn.init.uniform_(self.weight, -bound, bound)
         nn.init.uniform_(self.bias, -bound, bound)
 
-    def forward(self, x: th.Tensor) -> th.Tensor:
+    def forward(self, x: th.Tensor, members: th.Tensor | None = None) -> th.Tensor:
         """:param x: ``(B, in)`` read by every member, or ``(E, B, in)`` one batch per member
+        :param members: indices of the members to evaluate (``None``: all); ``E`` is then their number
         :return: ``(E, B, out)``"""
+        weight, bias = (self.weight, self.bias) if members is None else (self.weight[members], self.bias[members])
         if x.dim() == 2:
             # A shared input is broadcast, not copied per member; the output stays contiguous (E, B, out).
-            x = x.expand(self.n_members, *x.shape)
-        return th.baddbmm(self.bias, x, self.weight)
+            x = x.expand(weight.shape[0], *x.shape)
+        return th.baddbmm(bias, x, weight)
 
     def extra_repr(self) -> str:
         return f"n_members={self.n_members}, in_features={self.in_features}, out_features={self.out_features}"
@@ -81,8 +84,11 @@ class EnsembleLayerNorm(nn.Module):
         self.weight = nn.Parameter(th.ones(n_members, 1, features))
         self.bias = nn.Parameter(th.zeros(n_members, 1, features))
 
-    def forward(self, x: th.Tensor) -> th.Tensor:
-        return nn.functional.layer_norm(x, x.shape[-1:], eps=self.eps) * self.weight + self.bias
+    def forward(self, x: th.Tensor, members: th.Tensor | None = None) -> th.Tensor:
+        """:param x: ``(E, B, features)``
+        :param members: indices of the ``E`` members that ``x`` belongs to (``None``: all)"""
+        weight, bias = (self.weight, self.bias) if members is None else (self.weight[members], self.bias[members])
+        return nn.functional.layer_norm(x, x.shape[-1:], eps=self.eps) * weight + bias
 
 
 class EnsembleMLP(nn.Module):
@@ -127,10 +133,13 @@ class EnsembleMLP(nn.Module):
             layers.append(nn.Tanh())
         self.net = nn.Sequential(*layers)
 
-    def forward(self, x: th.Tensor) -> th.Tensor:
+    def forward(self, x: th.Tensor, members: th.Tensor | None = None) -> th.Tensor:
         """:param x: ``(B, input_dim)``, shared by all members
-        :return: ``(E, B, output_dim)``, one output per member"""
-        return self.net(x)
+        :param members: indices of the members to evaluate (``None``: all)
+        :return: ``(E, B, output_dim)``, one output per member evaluated"""
+        for layer in self.net:
+            x = layer(x, members) if isinstance(layer, EnsembleLinear | EnsembleLayerNorm) else layer(x)
+        return x
 
     @property
     def linear_layers(self) -> list[EnsembleLinear]:

@@ -99,6 +99,9 @@ class TeleportBackend:
         self.commands.append(np.array(targets))
         return JointState(np.array(targets, dtype=np.float64), np.zeros(6))
 
+    def close(self) -> None:
+        self.closed = True
+
 
 def test_task_runs_unchanged_on_another_backend():
     backend = TeleportBackend()
@@ -109,3 +112,5 @@ def test_task_runs_unchanged_on_another_backend():
     np.testing.assert_allclose(backend.commands[-1], np.concatenate([obs["desired_goal"], np.zeros(2)]), atol=1e-6)
     assert info["is_success"] == 1.0 and reward == 0.0
     assert env.render().std() > 10  # drawn from the model posed at the reported joints
+    env.close()
+    assert backend.closed  # env.close() closes the backend

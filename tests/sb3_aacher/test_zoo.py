@@ -258,8 +258,7 @@ def test_the_samplers_search_ga_tunes_space_and_make_its_keywords():
         assert keywords == pytest.approx({key: best[key] for key in keywords})
         assert CONVERTERS[algo](trial.params) == keywords  # what --trial-id reloads
     top = optuna.trial.FixedTrial({name: 0.5 for name in GENES} | {"gamma": 1.0})
-    with pytest.raises(optuna.TrialPruned, match="gamma=1.0"):
-        SAMPLERS["aacher"](top, 4, 1, {})
+    assert SAMPLERS["aacher"](top, 4, 1, {})["gamma"] == 1.0  # the grid's top trains (the clip has no lower bound)
 
 
 @pytest.mark.parametrize("algo,cls,extra", [("aacher", AACHER, ["--variant", "A2C2"]), ("ddpg_her", BaselinesDDPG, [])])
