@@ -1,4 +1,4 @@
-"""SB3's DDPG with HER and AACHER learn AuboReach within a small budget (the longer runs are marked slow)."""
+"""SB3's DDPG with HER and AACHER learn AuboReach within a small budget (all marked slow: 40 s to minutes each)."""
 
 import os
 
@@ -8,16 +8,17 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import torch  # noqa: E402
-from stable_baselines3 import DDPG, HerReplayBuffer  # noqa: E402
+from stable_baselines3 import DDPG  # noqa: E402
 from stable_baselines3.common.base_class import BaseAlgorithm  # noqa: E402
 from stable_baselines3.common.noise import NormalActionNoise  # noqa: E402
 
 import aubo_envs  # noqa: E402, F401  (registers the ids)
+from sb3_aacher import FastHerReplayBuffer  # noqa: E402  (SB3's HerReplayBuffer's batches, faster)
 
 #: The fixed-goal task with joint-delta actions and the sparse reward: the one HER learns in a few thousand steps.
 FIXED_DELTA = {"goal": "fixed", "action_mode": "delta"}
 HER_KWARGS = {
-    "replay_buffer_class": HerReplayBuffer,
+    "replay_buffer_class": FastHerReplayBuffer,
     "replay_buffer_kwargs": {"n_sampled_goal": 4, "goal_selection_strategy": "future"},
 }
 
@@ -57,6 +58,7 @@ def make_ddpg(env_id: str, env_kwargs: dict, seed: int) -> DDPG:
     )
 
 
+@pytest.mark.slow  # 40-110 s on 2 cores; the scripted controllers of test_aubo_solvable.py show the task is solvable
 def test_ddpg_her_learns_the_fixed_goal_reach():
     model = make_ddpg("AuboReach-v0", FIXED_DELTA, seed=1)
     assert success_rate(model, "AuboReach-v0", FIXED_DELTA, n_episodes=1) == 0.0  # untrained, it does not reach

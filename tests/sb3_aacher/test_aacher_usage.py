@@ -14,7 +14,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-from sb3_aacher import AACHER, RandomEpsDDPG, with_random_actions
+from sb3_aacher import AACHER, FastHerReplayBuffer, RandomEpsDDPG, with_random_actions
 from sb3_aacher.aacher.policies import MultiInputPolicy
 
 HER = dict(replay_buffer_class=HerReplayBuffer, replay_buffer_kwargs=dict(n_sampled_goal=4, goal_selection_strategy="future"))
@@ -204,7 +204,7 @@ def test_a3c3_her_learns_fetch_reach():
         clip_return=True,
         policy_kwargs=dict(net_arch=[64, 64]),
         seed=2,
-        **HER,
+        **{**HER, "replay_buffer_class": FastHerReplayBuffer},  # SB3's batches, sampled faster
     )
     model.learn(1500)
     env.training = False

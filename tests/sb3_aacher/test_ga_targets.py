@@ -32,7 +32,7 @@ def test_tiny_ddpg_her_run_through_the_cli(tmp_path):
         "--env",
         "FetchReach-v4",
         "--population",
-        "4",
+        "2",
         "--generations",
         "1",
         "--pairs",
@@ -48,7 +48,7 @@ def test_tiny_ddpg_her_run_through_the_cli(tmp_path):
     ]
     assert main(argv) == 0
     records = [json.loads(line) for line in (out / "journal.jsonl").read_text().splitlines()]
-    assert sorted(r["eval_id"] for r in records) == list(range(6))
+    assert sorted(r["eval_id"] for r in records) == list(range(4))  # 2 random, then 2 children of one pair
     for record in records:
         assert record["status"] == "ok", record["error"]
         assert set(record["params"]) == {"polyak", "gamma", "critic_lr", "actor_lr", "random_eps", "noise_eps"}
