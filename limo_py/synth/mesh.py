@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 # Texture kinds (see textures.py).
-ASPHALT, SIDEWALK_TILES, GRASS, FACADE, FOLIAGE, BARK, CAR_BODY, CAR_GLASS, STRIPES = range(9)
+ASPHALT, SIDEWALK_TILES, GRASS, FACADE, FOLIAGE, BARK, CAR_BODY, CAR_GLASS, STRIPES, CLOTH = range(10)
 
 
 @dataclass(kw_only=True)
@@ -114,23 +114,27 @@ def box(
     ex, ey, ez = np.eye(3)
     # (normal, u axis, v axis) per face in the box frame; u x v = normal so triangles face outwards.
     faces = [(ex, ey, ez), (-ex, -ey, ez), (ey, -ex, ez), (-ey, ex, ez), (ez, ex, ey), (-ez, -ex, ey)]
-    meshes = []
+    vertices, origins, frames, kinds = [], [], [], []
     for normal, u_axis, v_axis in faces:
         face_center = normal * half
         hu, hv = np.abs(u_axis @ half), np.abs(v_axis @ half)
         corners = np.array([face_center + a * hu * u_axis + b * hv * v_axis for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
         world = corners @ rotation.T + center
-        origin = world[0]
-        axes = np.stack([rotation @ u_axis, rotation @ v_axis, rotation @ normal])
-        face_kind = top_kind if (top_kind is not None and normal[2] > 0.5) else kind
-        meshes.append(
-            Mesh(
-                vertices=world,
-                triangles=np.array([[0, 1, 2], [0, 2, 3]]),
-                **uniform_attributes(2, label, face_kind, seed, origin, axes),
-            )
-        )
-    return concatenate(meshes)
+        vertices.append(world)
+        origins += [world[0], world[0]]
+        frames += [np.stack([rotation @ u_axis, rotation @ v_axis, rotation @ normal])] * 2
+        kinds += [top_kind if (top_kind is not None and normal[2] > 0.5) else kind] * 2
+    # Two triangles per face, built directly: a box is the most common mesh, and six meshes concatenated cost 10x.
+    return Mesh(
+        vertices=np.concatenate(vertices),
+        triangles=(np.array([[0, 1, 2], [0, 2, 3]])[None] + 4 * np.arange(6)[:, None, None]).reshape(-1, 3),
+        label=np.full(12, label, np.uint8),
+        kind=np.array(kinds, np.uint8),
+        seed=np.full(12, seed, np.int64),
+        origin=np.array(origins),
+        axes=np.array(frames),
+        param=np.zeros((12, 3)),
+    )
 
 
 def blob(*, center: np.ndarray, radius: float, label: int, kind: int, seed: int, rng: np.random.Generator) -> Mesh:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -15,6 +16,10 @@ from limo_py.synth.mesh import Mesh
 KITTI_WIDTH, KITTI_HEIGHT = 1241, 376
 KITTI_FX, KITTI_CX, KITTI_CY = 718.856, 607.1928, 185.2157
 KITTI_BASELINE_M = 0.54
+#: The lidar's revolution period (s): KITTI's HDL-64 turns at 10 Hz.
+SWEEP_PERIOD_S = 0.1
+#: Shadow rays start this far off the surface, so that they do not hit it.
+SHADOW_OFFSET_M = 0.02
 
 # Camera axes (x right, y down, z forward) in the vehicle body frame (x forward, y left, z up).
 BODY_FROM_CAMERA = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -104,6 +109,10 @@ class SensorRig:
         return _pixel_rays(self)
 
 
+def _tensor(array: np.ndarray) -> o3d.core.Tensor:
+    return o3d.core.Tensor.from_numpy(np.ascontiguousarray(array))
+
+
 # The rays only depend on the (frozen, hashable) rig, so they are computed once per rig.
 @lru_cache(maxsize=4)
 def _lidar_directions(rig: SensorRig) -> np.ndarray:
@@ -135,7 +144,7 @@ class RaycastFrame:
         self.mesh = world_mesh
         self.scene = o3d.t.geometry.RaycastingScene()
         self.scene.add_triangles(
-            o3d.core.Tensor(world_mesh.vertices.astype(np.float32)), o3d.core.Tensor(world_mesh.triangles.astype(np.uint32))
+            _tensor(world_mesh.vertices.astype(np.float32)), _tensor(world_mesh.triangles.astype(np.uint32))
         )
 
     def cast(
@@ -148,29 +157,76 @@ class RaycastFrame:
         :return: hit distance (inf for none, in units of the direction's length), triangle ids, hit points and
             albedo under shading at the hits (zeros where nothing is hit)
         """
-        rays = np.empty((len(directions), 6), np.float32)
-        rays[:, :3] = origin
-        rays[:, 3:] = directions
-        result = self.scene.cast_rays(o3d.core.Tensor(rays))
-        t_hit = result["t_hit"].numpy().astype(np.float64)
-        triangle = result["primitive_ids"].numpy().astype(np.int64)
+        t_hit, triangle, normals = self.hits(origin, directions)
         hit = np.isfinite(t_hit)
         points = origin + directions * np.where(hit, t_hit, 0.0)[:, None]
         brightness = np.zeros(len(directions))
-        ids = triangle[hit]
+        _, albedo, facing, _ = self.describe(
+            points[hit], directions[hit], t_hit[hit], triangle[hit], normals[hit], pixel_angle=pixel_angle, road_contrast=1.0
+        )
+        brightness[hit] = textures.shade(albedo, facing)
+        return t_hit, np.where(hit, triangle, -1), points, brightness
+
+    def hits(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        :param origins: (3,) ray origin, or (N, 3) one per ray
+        :param directions: (N, 3) world ray directions
+        :return: hit distance (inf for none, in units of the direction's length), triangle ids and the triangles'
+            normals (as open3d gives them)
+        """
+        rays = np.empty((len(directions), 6), np.float32)
+        rays[:, :3] = origins
+        rays[:, 3:] = directions
+        result = self.scene.cast_rays(_tensor(rays))
+        t_hit = result["t_hit"].numpy().astype(np.float64)
+        return t_hit, result["primitive_ids"].numpy().astype(np.int64), result["primitive_normals"].numpy().astype(np.float64)
+
+    def describe(
+        self,
+        points: np.ndarray,
+        directions: np.ndarray,
+        t_hit: np.ndarray,
+        triangle: np.ndarray,
+        normals: np.ndarray,
+        *,
+        pixel_angle: float | None,
+        road_contrast: float,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """
+        What rays that hit this frame's triangles see there.
+
+        :param points: (N, 3) hit points
+        :param directions: (N, 3) their rays' directions
+        :param t_hit: (N,) hit distances
+        :param triangle: (N,) triangle ids
+        :param normals: (N, 3) the triangles' normals
+        :param pixel_angle: angular size of a pixel in radians, to band-limit the textures (None: unfiltered)
+        :param road_contrast: contrast of the asphalt's cells (1: the original presets')
+        :return: label, albedo, unit normals facing the rays, and whether the hit is glass
+        """
         m = self.mesh
-        local = np.einsum("nij,nj->ni", m.axes[ids], points[hit] - m.origin[ids])
-        normals = result["primitive_normals"].numpy()[hit].astype(np.float64)
-        facing = np.sign(np.einsum("ij,ij->i", normals, directions[hit]))
-        normals *= -np.where(facing == 0, 1.0, facing)[:, None]
+        local = np.einsum("nij,nj->ni", m.axes[triangle], points - m.origin[triangle])
+        facing = np.sign(np.einsum("ij,ij->i", normals, directions))
+        normals = normals * -np.where(facing == 0, 1.0, facing)[:, None]
         footprint = None
         if pixel_angle is not None:
-            # A pixel covers distance * angle on the surface, stretched by 1 / cos(incidence).
-            length = np.linalg.norm(directions[hit], axis=1)
-            cos_incidence = np.abs(np.einsum("ij,ij->i", normals, directions[hit])) / length
-            footprint = t_hit[hit] * length * pixel_angle / np.maximum(cos_incidence, 0.05)
-        brightness[hit] = textures.shade(textures.albedo(m.kind[ids], local, m.seed[ids], m.param[ids], footprint), normals)
-        return t_hit, np.where(hit, triangle, -1), points, brightness
+            length = np.linalg.norm(directions, axis=1)
+            cos_incidence = np.abs(np.einsum("ij,ij->i", normals, directions)) / length
+            footprint = t_hit * length * pixel_angle / np.maximum(cos_incidence, 0.05)
+        kind = m.kind[triangle]
+        albedo = textures.albedo(kind, local, m.seed[triangle], m.param[triangle], footprint, road_contrast)
+        return m.label[triangle], albedo, normals, textures.is_glass(kind, local)
+
+    def occluded(self, origins: np.ndarray, direction: np.ndarray) -> np.ndarray:
+        """
+        :param origins: (N, 3) ray origins
+        :param direction: (3,) the direction of every ray
+        :return: (N,) whether something lies along each ray
+        """
+        rays = np.empty((len(origins), 6), np.float32)
+        rays[:, :3] = origins
+        rays[:, 3:] = direction
+        return self.scene.test_occlusions(_tensor(rays)).numpy().astype(bool)
 
     def render_camera(
         self, camera_pose: np.ndarray, rig: SensorRig, rng: np.random.Generator
@@ -214,3 +270,152 @@ class RaycastFrame:
         ranges = t_hit[keep] + rng.normal(0.0, rig.range_noise_m, int(keep.sum()))
         points = local[keep] * ranges[:, None]
         return np.c_[points, np.clip(brightness[keep], 0.0, 1.0)].astype(np.float32)
+
+
+def trace(
+    frames: list[RaycastFrame],
+    origins: np.ndarray,
+    directions: np.ndarray,
+    *,
+    pixel_angle: float | None = None,
+    road_contrast: float = 1.0,
+    shadows: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Cast rays into several layers of the world at once (the static world built once per sequence, the moving things
+    per frame) and shade the nearest hits.
+
+    :param frames: the layers
+    :param origins: (3,) ray origin, or (N, 3) one per ray
+    :param directions: (N, 3) world ray directions
+    :param pixel_angle: angular size of a pixel in radians, to band-limit the textures (None: unfiltered)
+    :param road_contrast: contrast of the asphalt's cells
+    :param shadows: whether the layers cast shadows from the sun onto the hits
+    :return: hit distance (inf for none), label (SKY for none), brightness (0 for none) and whether the hit is glass
+    """
+    n = len(directions)
+    cast = [frame.hits(origins, directions) for frame in frames]
+    distances = np.stack([t for t, _, _ in cast])
+    nearest = np.argmin(distances, axis=0)
+    t_hit = distances[nearest, np.arange(n)]
+    label, albedo = np.full(n, labels.SKY, np.uint8), np.zeros(n)
+    normals, glass = np.zeros((n, 3)), np.zeros(n, bool)
+    starts = np.broadcast_to(origins, (n, 3))
+    for layer, (frame, (distance, triangle, normal)) in enumerate(zip(frames, cast)):
+        # Textures only where this layer is the nearest.
+        rays = np.flatnonzero(np.isfinite(t_hit) & (nearest == layer))
+        points = starts[rays] + directions[rays] * distance[rays, None]
+        label[rays], albedo[rays], normals[rays], glass[rays] = frame.describe(
+            points,
+            directions[rays],
+            distance[rays],
+            triangle[rays],
+            normal[rays],
+            pixel_angle=pixel_angle,
+            road_contrast=road_contrast,
+        )
+    hit = np.isfinite(t_hit)
+    lit = None
+    if shadows:
+        lit = np.ones(len(directions), bool)
+        sunward = hit & (normals @ textures.SUN > 0.0)  # the others get no direct sun anyway
+        above = starts[sunward] + directions[sunward] * t_hit[sunward, None] + normals[sunward] * SHADOW_OFFSET_M
+        lit[sunward] = ~np.any([frame.occluded(above, textures.SUN) for frame in frames], axis=0)
+    brightness = np.where(hit, textures.shade(albedo, normals, lit), 0.0)
+    return t_hit, label, brightness, glass
+
+
+def render_radiance(
+    frames: list[RaycastFrame], camera_pose: np.ndarray, rig: SensorRig, *, road_contrast: float, shadows: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    :param frames: the world's layers at the frame's time
+    :param camera_pose: 4x4 camera-to-world pose
+    :param rig: the sensor rig (intrinsics, resolution, supersampling)
+    :param road_contrast: contrast of the asphalt's cells
+    :param shadows: whether objects cast shadows
+    :return: the (H, W) radiance in [0, 1] (before exposure, noise and quantisation), the (H, W) uint8 label image
+        and the (H, W) depth (inf for sky)
+    """
+    width, height = rig.image_size
+    samples = rig.supersampling**2
+    directions = rig.pixel_rays() @ camera_pose[:3, :3].T
+    pixel_angle = 1.0 / (rig.camera_matrix[0, 0] * rig.supersampling)
+    t_hit, label, brightness, _ = trace(
+        frames, camera_pose[:3, 3], directions, pixel_angle=pixel_angle, road_contrast=road_contrast, shadows=shadows
+    )
+    up = -camera_pose[:3, 1]
+    elevation = (directions @ up) / np.linalg.norm(directions, axis=1)
+    sky = 0.82 - 0.25 * np.clip(elevation, 0.0, 1.0)
+    radiance = np.where(np.isfinite(t_hit), brightness, sky).reshape(-1, samples).mean(axis=1).reshape(height, width)
+    # Label and depth of a pixel are those of its first sub-pixel ray (the rays have z = 1: t_hit is the depth).
+    first = np.arange(0, len(directions), samples)
+    return radiance, label[first].reshape(height, width), t_hit[first].reshape(height, width)
+
+
+def sweep_lidar(
+    frames: list[RaycastFrame],
+    traffic_at: Callable[[float], RaycastFrame | None],
+    column_poses: np.ndarray,
+    column_times: np.ndarray,
+    rig: SensorRig,
+    rng: np.random.Generator,
+    *,
+    dropout: float = 0.0,
+    glass_dropout: float = 0.0,
+    range_noise_per_m: float = 0.0,
+    slices: int = 32,
+) -> np.ndarray:
+    """
+    A lidar scan whose columns (one azimuth, every beam) are each measured at their own time from their own pose,
+    each point in the lidar's frame at its time, as a rotating lidar's raw scan is.
+
+    :param frames: the world's layers that do not move during a sweep (the static world, the tree crowns)
+    :param traffic_at: the moving cars, pedestrians and cyclists at a time, as a layer (None if there are none); the
+        sweep takes them at the middle time of each of ``slices`` slices of it
+    :param column_poses: (azimuth_samples, 4, 4) lidar-to-world pose at each column's time
+    :param column_times: (azimuth_samples,) each column's time
+    :param rig: the sensor rig (beams, range, range noise)
+    :param rng: random generator for dropouts and range noise
+    :param dropout: fraction of returns lost at random
+    :param glass_dropout: fraction of glass hits that return nothing
+    :param range_noise_per_m: growth of the range noise's standard deviation with the range
+    :param slices: time slices of the sweep for the moving things (1 if every column has the same time)
+    :return: (M, 4) float32 points x, y, z, reflectance in the lidar frame, as in KITTI's .bin files
+    """
+    local = rig.lidar_directions()
+    columns = np.arange(len(local)) % rig.azimuth_samples
+    slices = 1 if np.ptp(column_times) == 0 else slices
+    slice_of_ray = columns * slices // rig.azimuth_samples
+    t_hit, brightness, glass = np.empty(len(local)), np.empty(len(local)), np.empty(len(local), bool)
+    for k in range(slices):
+        rays = np.flatnonzero(slice_of_ray == k)
+        poses = column_poses[columns[rays]]
+        directions = np.einsum("nij,nj->ni", poses[:, :3, :3], local[rays])
+        traffic = traffic_at(float(np.mean(column_times[columns[rays]])))
+        layers = frames + ([traffic] if traffic is not None else [])
+        t_hit[rays], _, brightness[rays], glass[rays] = trace(layers, poses[:, :3, 3], directions)
+    keep = np.isfinite(t_hit) & (t_hit < rig.max_range_m)
+    keep &= rng.uniform(size=len(local)) >= dropout
+    keep &= ~(glass & (rng.uniform(size=len(local)) < glass_dropout))
+    sigma = rig.range_noise_m + range_noise_per_m * t_hit[keep]
+    ranges = t_hit[keep] + sigma * rng.standard_normal(int(keep.sum()))
+    points = local[keep] * ranges[:, None]
+    return np.c_[points, np.clip(brightness[keep], 0.0, 1.0)].astype(np.float32)
+
+
+def column_times(frame_time_s: float, rig: SensorRig, *, sweep: bool, offset_s: float = 0.0) -> np.ndarray:
+    """
+    When each column of a scan is measured. The sweep starts behind the car and turns clockwise seen from above
+    (azimuth decreasing, as ``lidar_directions``), facing forward at the frame time, as KITTI's HDL-64 does when it
+    triggers the camera: a point at azimuth ``atan2(y, x)`` was measured ``-azimuth / (2 pi) * 0.1 s`` after it.
+
+    :param frame_time_s: the frame's (camera's) time
+    :param rig: the sensor rig (azimuth samples)
+    :param sweep: a rotating sweep (False: every column at once)
+    :param offset_s: the lidar clock's offset from the camera's
+    :return: (azimuth_samples,) times
+    """
+    azimuth = np.linspace(np.pi, -np.pi, rig.azimuth_samples, endpoint=False)
+    delay = -azimuth / (2.0 * np.pi) * SWEEP_PERIOD_S if sweep else np.zeros(rig.azimuth_samples)
+    return frame_time_s + offset_s + delay

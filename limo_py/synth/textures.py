@@ -6,7 +6,8 @@ import numpy as np
 
 from limo_py.synth import mesh
 
-_SUN = np.array([0.35, 0.45, 0.82]) / np.linalg.norm([0.35, 0.45, 0.82])
+#: Direction towards the sun (world frame, z up).
+SUN = np.array([0.35, 0.45, 0.82]) / np.linalg.norm([0.35, 0.45, 0.82])
 
 
 def cell_hash(i: np.ndarray, j: np.ndarray, k: np.ndarray, seed: np.ndarray) -> np.ndarray:
@@ -41,8 +42,33 @@ def _fade(size_m: float | np.ndarray, footprint: np.ndarray) -> np.ndarray:
     return np.clip(size_m / (2.0 * footprint) - 0.5, 0.0, 1.0)
 
 
+def _facade_window(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Whether facade points (u along the face, v up, metres) lie in a window pane: 1.4 x 1.7 m every 2.6 x 3.2 m."""
+    return (np.mod(u, 2.6) > 0.6) & (np.mod(u, 2.6) < 2.0) & (np.mod(v, 3.2) > 0.9) & (np.mod(v, 3.2) < 2.6)
+
+
+def _car_pillar(u: np.ndarray) -> np.ndarray:
+    """Whether points of a car's glass cabin (u along the face) lie on a pillar between the windows."""
+    return np.mod(u, 1.1) < 0.15
+
+
+def is_glass(kind: np.ndarray, uvw: np.ndarray) -> np.ndarray:
+    """
+    :param kind: (N,) texture kind
+    :param uvw: (N, 3) coordinates in each triangle's texture frame (metres)
+    :return: (N,) whether the points are glass (car windows, facade windows), which a lidar's pulse mostly passes
+    """
+    glass = (kind == mesh.CAR_GLASS) & ~_car_pillar(uvw[:, 0])
+    return glass | ((kind == mesh.FACADE) & _facade_window(uvw[:, 0], uvw[:, 1]))
+
+
 def albedo(
-    kind: np.ndarray, uvw: np.ndarray, seed: np.ndarray, param: np.ndarray, footprint: np.ndarray | None = None
+    kind: np.ndarray,
+    uvw: np.ndarray,
+    seed: np.ndarray,
+    param: np.ndarray,
+    footprint: np.ndarray | None = None,
+    road_contrast: float = 1.0,
 ) -> np.ndarray:
     """
     Grey albedo in [0, 1] of surface points, band-limited to the pixel footprint (a cheap mip-map): without it,
@@ -53,6 +79,7 @@ def albedo(
     :param seed: (N,) per-object seed
     :param param: (N, 3) texture parameters (road: along-track offset, lane width, half width)
     :param footprint: (N,) size of the pixel on the surface in metres (None: no filtering, e.g. for the lidar)
+    :param road_contrast: contrast of the asphalt's cells relative to the original presets' (lane markings keep theirs)
     :return: (N,) albedo
     """
     u, v, w = uvw[:, 0], uvw[:, 1], uvw[:, 2]
@@ -64,7 +91,7 @@ def albedo(
     if sel.any():
         s, lat, fp = u[sel] + param[sel, 0], v[sel], footprint[sel]
         lane, half = param[sel, 1], param[sel, 2]
-        value = 0.32 + 0.3 * _fade(0.45, fp) * (_cells(s, lat, zero[sel], 0.45, seed[sel]) - 0.5)
+        value = 0.32 + 0.3 * road_contrast * _fade(0.45, fp) * (_cells(s, lat, zero[sel], 0.45, seed[sel]) - 0.5)
         # Dashed lane lines (3 m of every 9 m) and solid edge lines.
         offset = (lat / lane) - np.round(lat / lane)
         dashed = (np.abs(offset * lane) < 0.08) & (np.mod(s, 9.0) < 3.0) & (np.abs(lat) < half - 0.6)
@@ -90,7 +117,7 @@ def albedo(
     if sel.any():
         fu, fv, fp = u[sel], v[sel], footprint[sel]
         column, floor_ = np.floor(fu / 2.6), np.floor(fv / 3.2)
-        in_window = (np.mod(fu, 2.6) > 0.6) & (np.mod(fu, 2.6) < 2.0) & (np.mod(fv, 3.2) > 0.9) & (np.mod(fv, 3.2) < 2.6)
+        in_window = _facade_window(fu, fv)
         window = 0.06 + 0.2 * cell_hash(column, floor_, zero[sel], seed[sel])
         row = np.floor(fv / 0.25)
         brick = cell_hash(np.floor(fu / 0.55 + 0.5 * np.mod(row, 2)), row, zero[sel] + 3, seed[sel])
@@ -121,7 +148,7 @@ def albedo(
 
     sel = kind == mesh.CAR_GLASS
     if sel.any():
-        pillar = np.mod(u[sel], 1.1) < 0.15
+        pillar = _car_pillar(u[sel])
         glass = 0.125 + 0.05 * _fade(0.3, footprint[sel]) * (_cells(u[sel], v[sel], zero[sel], 0.3, seed[sel]) - 0.5)
         out[sel] = glass + np.where(pillar, 0.55 - glass, 0.0) * _fade(0.15, footprint[sel])
 
@@ -132,15 +159,24 @@ def albedo(
         bright = cell_hash(np.floor(u[sel] / 0.5), np.floor(v[sel] / 0.4), zero[sel] + 5, seed[sel]) > 0.5
         stripes = np.where(bright, 0.9, 0.15)
         out[sel] = 0.525 + (stripes - 0.525) * _fade(0.4, footprint[sel])
+
+    sel = kind == mesh.CLOTH
+    if sel.any():
+        # One colour per person or bicycle, a faint weave.
+        paint = 0.12 + 0.7 * cell_hash(zero[sel], zero[sel], zero[sel] + 13, seed[sel])
+        weave = _cells(u[sel], v[sel], zero[sel], 0.08, seed[sel]) - 0.5
+        out[sel] = paint + 0.08 * _fade(0.08, footprint[sel]) * weave
     return out
 
 
-def shade(albedo_value: np.ndarray, normals: np.ndarray) -> np.ndarray:
+def shade(albedo_value: np.ndarray, normals: np.ndarray, lit: np.ndarray | None = None) -> np.ndarray:
     """
     Lambertian shading under a fixed sun plus ambient light.
 
     :param albedo_value: (N,) albedo
     :param normals: (N, 3) surface normals facing the viewer
+    :param lit: (N,) whether the sun reaches each point (None: everywhere, no cast shadows)
     :return: (N,) brightness in [0, 1]
     """
-    return albedo_value * (0.5 + 0.5 * np.clip(normals @ _SUN, 0.0, 1.0))
+    sun = np.clip(normals @ SUN, 0.0, 1.0)
+    return albedo_value * (0.5 + 0.5 * (sun if lit is None else np.where(lit, sun, 0.0)))

@@ -1,0 +1,198 @@
+"""
+limo_py and KISS-ICP on the hard synthetic presets (every difficulty knob on) against the clean ones, per kind of
+sequence (urban, street, highway). Writes ``docs/results/limo_hard.md``.
+
+    python benchmarks/limo_hard.py --data /tmp/limo_hard                 # the documented run (about 1.5 h on 2 cores)
+    python benchmarks/limo_hard.py --data /tmp/limo_hard --frames 60     # a quick look
+
+limo_py runs as ``limo-run`` does (``run_sequence`` with the default ``LimoConfig``) and is scored as ``limo-eval``
+does (``kitti_errors``, ``ape_rmse``), once per pipeline seed. KISS-ICP runs on the same scans: on the clean presets
+without deskewing (their scans are instantaneous), on the hard ones both with deskewing (per-point times from the
+azimuth, as KISS-ICP's KITTI-raw loader gives them) and without. Sequences are rendered once into ``--data`` and reused.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from _machine import machine_description
+from _page import write_page
+
+import limo_py
+from limo_py.config import LimoConfig
+from limo_py.kitti import KittiFormatError, KittiSequence
+from limo_py.metrics import KITTI_LENGTHS, ape_rmse, kitti_errors
+from limo_py.pipeline import TrackingLostError, run_sequence
+from limo_py.synth import PRESETS, SensorRig, write_sequence
+
+ROOT = Path(__file__).resolve().parent.parent
+#: (clean preset, hard presets of the same kind); seed 1 for every sequence.
+PAIRS = (("00", ("00h", "05h")), ("04", ("04h",)), ("01", ("01h",)))
+SEED = 1
+PIPELINE_SEEDS = (0, 1)
+#: the sequences this run rendered (the others were in --data already), with their time per frame
+rendered: list[str] = []
+
+
+def load_average() -> str:
+    try:
+        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    except OSError:
+        return "n/a"
+
+
+def ensure_sequence(data: Path, preset: str, frames: int, rig: SensorRig) -> KittiSequence:
+    """Render ``preset`` into ``data`` unless a complete render of the same length and size is there."""
+    seq_dir = data / "sequences" / preset
+    if seq_dir.is_dir():
+        try:
+            sequence = KittiSequence(seq_dir)
+            if len(sequence) == frames and sequence.image_size == rig.image_size:
+                return sequence
+        except KittiFormatError:  # a render that was killed part-way
+            pass
+        shutil.rmtree(seq_dir)
+    started = time.perf_counter()
+    write_sequence(data, preset=preset, frames=frames, seed=SEED, rig=rig)
+    seconds = (time.perf_counter() - started) / frames
+    print(f"{preset}: rendered in {seconds:.2f} s/frame", flush=True)
+    rendered.append(f"{preset} at {seconds:.2f} s/frame")
+    return KittiSequence(seq_dir)
+
+
+def path_length(poses: np.ndarray) -> float:
+    return float(np.sum(np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)))
+
+
+def fitting_lengths(ground_truth: np.ndarray) -> list[float]:
+    """The devkit's segment lengths (100..800 m) that fit the path (50 m or 25 m for a quick look's short paths)."""
+    path = path_length(ground_truth)
+    return [length for length in KITTI_LENGTHS if length < path] or [length for length in (50.0, 25.0) if length < path][:1]
+
+
+def azimuth_times(points: np.ndarray) -> np.ndarray:
+    """Per-point times in [0, 1] over the sweep from the azimuth, as KISS-ICP's KITTI-raw loader computes them."""
+    return 0.5 * (-np.arctan2(points[:, 1], points[:, 0]) / np.pi + 1.0)
+
+
+def run_kiss_icp(sequence: KittiSequence, *, deskew: bool) -> np.ndarray:
+    """KISS-ICP (lidar only) over the scans; :return: its poses converted to camera 0 with calib.txt's Tr."""
+    from kiss_icp.config import load_config
+    from kiss_icp.kiss_icp import KissICP
+
+    config = load_config(None)
+    config.data.deskew = deskew
+    config.data.max_range = 100.0
+    config.mapping.voxel_size = config.data.max_range / 100.0
+    odometry = KissICP(config)
+    poses = []
+    for index in range(len(sequence)):
+        points = sequence.read_lidar(index)[:, :3].astype(np.float64)
+        odometry.register_frame(points, azimuth_times(points) if deskew else np.zeros(0))
+        poses.append(odometry.last_pose.copy())
+    velo_to_cam = sequence.calibration.velo_to_cam
+    return np.array([velo_to_cam @ pose @ np.linalg.inv(velo_to_cam) for pose in poses])
+
+
+def errors(ground_truth: np.ndarray, poses: np.ndarray, lengths: list[float]) -> dict[str, float]:
+    t_err, r_err = kitti_errors([(ground_truth, poses)], lengths=lengths)
+    return {"t_err": t_err, "r_err": r_err, "ape": ape_rmse(ground_truth, poses)}
+
+
+def run_limo(sequence: KittiSequence, truth: np.ndarray, lengths: list[float]) -> tuple[dict[str, float] | None, str]:
+    """limo_py over every pipeline seed; :return: the mean errors against ``truth`` (None if a seed lost tracking) and a
+    note."""
+    runs, seconds = [], []
+    for seed in PIPELINE_SEEDS:
+        try:
+            poses, stats = run_sequence(sequence, LimoConfig().replace(seed=seed), progress=False)
+        except TrackingLostError as error:
+            return None, f"seed {seed}: tracking lost ({error})"
+        runs.append(errors(truth, poses, lengths))
+        seconds.append(stats.seconds_per_frame)
+    mean = {key: float(np.mean([run[key] for run in runs])) for key in runs[0]}
+    spread = ", ".join(f"{run['t_err']:.3f}" for run in runs)
+    return mean, f"t_err per seed {spread}; {np.mean(seconds):.3f} s/frame"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--data", default=str(ROOT / "data" / "synth_hard"), help="where the sequences are kept")
+    parser.add_argument("--frames", type=int, default=300, help="frames per sequence (10 Hz)")
+    parser.add_argument("--scale", type=float, default=0.5, help="image scale (1: KITTI's 1241x376)")
+    parser.add_argument("--results", default=str(ROOT / "docs" / "results" / "limo_hard.md"))
+    args = parser.parse_args(argv)
+    data = Path(args.data)
+    rig = SensorRig(scale=args.scale)
+    command = "python benchmarks/limo_hard.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    load_before, started = load_average(), time.time()
+    table = [
+        "| kind | sequence | path (m) | segments (m) | method | t_err (%) | r_err (deg/100 m) | APE RMSE (m) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    notes: list[str] = []
+    # t_err by kind, "clean" or "hard", and method
+    t_errs: dict[str, dict[str, dict[str, list[float]]]] = {}
+    for clean, hard in PAIRS:
+        for preset in (clean, *hard):
+            kind, family = PRESETS[preset].kind, "hard" if preset in hard else "clean"
+            sequence = ensure_sequence(data, preset, args.frames, rig)
+            truth = sequence.poses
+            assert truth is not None
+            lengths = fitting_lengths(truth)
+            limo, note = run_limo(sequence, truth, lengths)
+            notes.append(f"- {preset} limo_py: {note}")
+            rows: list[tuple[str, dict[str, float] | None]] = [("limo_py", limo)]
+            for deskew in (False, True) if family == "hard" else (False,):
+                label = f"KISS-ICP ({'deskew' if deskew else 'no deskew'})"
+                rows.append((label, errors(truth, run_kiss_icp(sequence, deskew=deskew), lengths)))
+            segments = ", ".join(f"{x:.0f}" for x in lengths)
+            for label, e in rows:
+                cells = "tracking lost | | " if e is None else f"{e['t_err']:.3f} | {e['r_err']:.3f} | {e['ape']:.3f}"
+                table.append(f"| {kind} | {preset} ({family}) | {path_length(truth):.0f} | {segments} | {label} | {cells} |")
+                if e is not None:
+                    t_errs.setdefault(kind, {}).setdefault(family, {}).setdefault(label, []).append(e["t_err"])
+            print("\n".join(table[-len(rows) :]), flush=True)
+    summary = ["| kind | method | clean t_err (%) | hard t_err (%) | hard / clean |", "|---|---|---|---|---|"]
+    for kind, families in t_errs.items():
+        for label, hard_values in families.get("hard", {}).items():
+            # The clean scans are instantaneous: KISS-ICP ran on them without deskewing.
+            clean_values = families.get("clean", {}).get("KISS-ICP (no deskew)" if label.startswith("KISS") else label)
+            hard_mean = float(np.mean(hard_values))
+            if clean_values:
+                clean_mean = float(np.mean(clean_values))
+                summary.append(f"| {kind} | {label} | {clean_mean:.3f} | {hard_mean:.3f} | {hard_mean / clean_mean:.1f} |")
+            else:
+                summary.append(f"| {kind} | {label} | tracking lost | {hard_mean:.3f} | |")
+    minutes = (time.time() - started) / 60.0
+    lines = [
+        f"Machine: {machine_description()}; load average at start {load_before}, at the end {load_average()}.",
+        f"Command: `{command}` ({minutes:.0f} min, rendering {', '.join(rendered) or 'nothing'} included). Sequences: "
+        f"{args.frames} frames, seed {SEED}, "
+        f"scale {args.scale} ({rig.image_size[0]}x{rig.image_size[1]}, 2x2 supersampled), lidar 64 x "
+        f"{rig.azimuth_samples}. limo_py: mean over the pipeline seeds {', '.join(map(str, PIPELINE_SEEDS))}, default "
+        f"LimoConfig (limo_py imported from `{Path(limo_py.__file__).parent}`); KISS-ICP is deterministic. Segments: "
+        "the devkit lengths (100..800 m) that fit each path.",
+        "",
+        "## Per kind of sequence (means over the sequences of a kind; never across kinds)",
+        "",
+        *summary,
+        "",
+        "## Per sequence",
+        "",
+        *table,
+        "",
+        *notes,
+    ]
+    write_page(Path(args.results), "limo_py on the hard synthetic presets", "\n".join(lines))
+    print(f"-> {args.results}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
