@@ -1,4 +1,4 @@
-"""Synthetic KITTI-layout sequences rendered with open3d raycasting (SPEC section 5)."""
+"""Synthetic KITTI-layout sequences rendered with open3d raycasting, standing in for KITTI (the dissertation, section 2.4)."""
 
 from limo_py.synth.presets import PRESETS, ScenePreset
 from limo_py.synth.render import SensorRig
