@@ -118,6 +118,11 @@ class TrackingConfig(_Group):
         elsewhere (see ``flow_outlier_angle_deg``) is an outlier
     :param flow_outlier_angle_deg: largest angle between a feature's flow and its neighbours' median flow
     :param min_tracked_features: tracking is lost when fewer features than this are tracked into a frame
+    :param normalise_images: what each image goes through before corner detection and KLT, so that a change of
+        exposure between two frames does not break KLT's brightness constancy. ``gain``: scaled and shifted to a
+        mean of 128 and a standard deviation of 48 grey levels (a global gain and bias cancel); ``clahe``: that, then
+        OpenCV's contrast-limited adaptive histogram equalisation (clip limit 2, 8 x 8 tiles), which raises the
+        contrast of faint texture; ``none``: the image as read
     """
 
     group: ClassVar[str] = "tracking"
@@ -134,6 +139,7 @@ class TrackingConfig(_Group):
     flow_outlier_px: float = _p(3.0, ge=0.0)
     flow_outlier_angle_deg: float = _p(30.0, ge=0.0, le=180.0)
     min_tracked_features: int = _p(10, ge=1)
+    normalise_images: str = _p("gain", choices=("none", "gain", "clahe"))
 
     def _check(self) -> None:
         if self.klt_window_px % 2 == 0:
@@ -187,6 +193,12 @@ class DepthConfig(_Group):
     :param surrounded_by_foreground: accept a local-plane depth only where the feature lies among its foreground
         points in the image (no half-plane through the feature holds them all), so that a feature just past the edge
         of a nearer object does not take that object's depth. Not in LIMO
+    :param deskew: motion-compensate each lidar scan before the depths are taken from it (``limo_py.depth.deskew_scan``): a
+        rotating lidar measures each point at its own time, implicit in its azimuth (a 10 Hz sweep facing forward at
+        the camera's frame time, as KITTI's), and a moving car skews the scan; each point is moved to where it was at
+        the frame time under the frame's motion estimate at constant velocity. False takes the scan as instantaneous
+    :param lidar_time_offset_s: with ``deskew``, the sweep faces forward this long after the camera's frame time (0
+        where the lidar triggers the camera, as in KITTI; a calibration that knows better sets it)
     """
 
     group: ClassVar[str] = "depth"
@@ -201,6 +213,8 @@ class DepthConfig(_Group):
     max_depth_m: float = _p(30.0, gt=0.0)
     max_ray_plane_angle_deg: float = _p(85.0, gt=0.0, le=90.0)
     surrounded_by_foreground: bool = _p(True)
+    deskew: bool = _p(True)
+    lidar_time_offset_s: float = _p(0.0, ge=-0.1, le=0.1)
 
     def _check(self) -> None:
         if self.max_foreground_points < self.min_foreground_points:

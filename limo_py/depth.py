@@ -14,8 +14,11 @@ import numpy as np
 
 from limo_py.config import LimoConfig
 from limo_py.ground import GroundPlane
+from limo_py.se3 import left_jacobians, rotation_vector, skew
 
 _HISTOGRAM_BINS = 48
+#: Time of one turn of the lidar (a 10 Hz Velodyne, as KITTI's HDL-64).
+SWEEP_PERIOD_S = 0.1
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -32,6 +35,66 @@ class LidarImage:
     points: np.ndarray
     index: np.ndarray
     ground: np.ndarray
+
+
+def deskew_scan(
+    scan: np.ndarray,
+    motion: np.ndarray,
+    velo_to_cam: np.ndarray,
+    *,
+    frame_interval_s: float,
+    sweep_period_s: float = SWEEP_PERIOD_S,
+    time_offset_s: float = 0.0,
+) -> np.ndarray:
+    """
+    Motion-compensate a rotating lidar's scan: move each point from the lidar's pose when it was measured to its pose
+    at the camera's frame time. The time is implicit in the azimuth, as in KITTI's velodyne files: the sweep starts
+    behind the car, turns clockwise seen from above and faces forward (lidar +x) at the frame time, so a point at
+    azimuth ``a = atan2(y, x)`` was measured ``-a / (2 pi) * sweep_period_s`` after it (KISS-ICP's KITTI loader gives
+    the same times as fractions of the sweep), plus ``time_offset_s`` where the lidar's clock is off the camera's.
+    The lidar moves at constant velocity along the screw of ``motion`` (interpolated in SE(3)), before and after the
+    frame time alike.
+
+    :param scan: (M, >=3) points in the lidar frame (further columns, such as the reflectance, are kept)
+    :param motion: 4x4 camera motion over the last frame interval: it maps points of the previous camera frame into
+        the current one (as ``estimate_motion`` gives it)
+    :param velo_to_cam: 4x4 lidar-to-camera transform
+    :param frame_interval_s: time between the two frames ``motion`` spans
+    :param sweep_period_s: time of one turn of the lidar
+    :param time_offset_s: the sweep faces forward this long after the frame time
+    :return: (M, same columns) the points in the lidar frame at the frame time
+    :raises ValueError: for a frame interval that is not positive
+    """
+    if not frame_interval_s > 0:
+        raise ValueError(f"{frame_interval_s=} must be > 0 (the time between the frames the motion spans)")
+    # The lidar's pose increment over one frame interval, in its own frame: (P_prev^-1 P_cur) seen through Tr.
+    increment = np.linalg.inv(velo_to_cam) @ np.linalg.inv(motion) @ velo_to_cam
+    omega = rotation_vector(increment[:3, :3])
+    v = np.linalg.solve(left_jacobians(omega[None])[0], increment[:3, 3])  # the SE(3) log's translation part
+    xyz = scan[:, :3].astype(np.float64)
+    # Each point's time as a fraction of the frame interval: exp(s xi) takes it to the frame time.
+    s = (time_offset_s - np.arctan2(xyz[:, 1], xyz[:, 0]) / (2.0 * np.pi) * sweep_period_s) / frame_interval_s
+    theta = float(np.linalg.norm(omega))
+    if theta < 1e-9:  # the series of the coefficients below
+        a, b, c = s, s**2 / 2.0, s**3 / 6.0
+    else:
+        a = np.sin(s * theta) / theta
+        b = (1.0 - np.cos(s * theta)) / theta**2
+        c = (s * theta - np.sin(s * theta)) / theta**3
+    # exp(s xi) X = R(s w) X + V(s w) s v with R(s w) = I + a K + b K^2 and V(s w) s v = s v + b K v + c K^2 v, K = [w]x:
+    # one (M, 3) x (3, 3) product per term rather than a 4x4 per point (einsum: see project_lidar).
+    k = skew(omega)
+    k2 = k @ k
+    moved = (
+        xyz
+        + a[:, None] * np.einsum("ij,nj->ni", k, xyz)
+        + b[:, None] * (np.einsum("ij,nj->ni", k2, xyz) + k @ v)
+        + s[:, None] * v
+        + c[:, None] * (k2 @ v)
+    )
+    out = scan.copy()
+    out[:, :3] = moved.astype(scan.dtype)
+    return out
 
 
 def project_lidar(

@@ -1,7 +1,8 @@
 """
-Feature detection and tracking (viso2-style): Shi-Tomasi corners with non-maximum suppression and sub-pixel
-refinement, pyramidal KLT tracking with a forward-backward check, optional re-localisation of the tracked corners,
-flow-based outlier rejection against the neighbours' flow, and rejection of features on dynamic semantic classes.
+Feature detection and tracking (viso2-style): images normalised against exposure changes, Shi-Tomasi corners with
+non-maximum suppression and sub-pixel refinement, pyramidal KLT tracking with a forward-backward check, optional
+re-localisation of the tracked corners, flow-based outlier rejection against the neighbours' flow, and rejection of
+features on dynamic semantic classes.
 """
 
 from __future__ import annotations
@@ -17,6 +18,29 @@ from limo_py.config import LimoConfig
 
 #: Stopping rule of OpenCV's sub-pixel corner refinement (20 iterations or a step below 0.01 px).
 SUBPIXEL_CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.01)
+#: Mean and standard deviation (grey levels) of an image after ``normalise_images="gain"``.
+NORMALISED_MEAN, NORMALISED_STD = 128.0, 48.0
+
+
+def normalise_image(image: np.ndarray, method: str) -> np.ndarray:
+    """
+    :param image: (H, W) grey image, 8 bit
+    :param method: ``gain`` (to a mean of 128 and a standard deviation of 48: a global gain and bias cancel), ``clahe``
+        (the same, then contrast-limited adaptive histogram equalisation) or ``none``
+    :return: the 8-bit image KLT and the corner detector see
+    :raises ValueError: for an unknown method
+    """
+    if method not in ("none", "gain", "clahe"):
+        raise ValueError(f"{method=} must be 'none', 'gain' or 'clahe'")
+    if method == "none":
+        return image
+    mean, std = cv2.meanStdDev(image)
+    alpha = NORMALISED_STD / max(float(std[0, 0]), 1e-3)
+    levels = np.arange(256) * alpha + (NORMALISED_MEAN - alpha * float(mean[0, 0]))
+    image = cv2.LUT(image, np.clip(np.round(levels), 0, 255).astype(np.uint8))
+    # CLAHE's clip limit makes it depend on the exposure (a 20 % gain change cost half the tracks of a textured pair):
+    # equalised after the gain normalisation, it sees the same histogram whatever the exposure.
+    return image if method == "gain" else cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8)).apply(image)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -115,13 +139,14 @@ class FeatureTracker:
         self, image: np.ndarray, label_image: np.ndarray | None = None, predicted: np.ndarray | None = None
     ) -> TrackedFeatures:
         """
-        :param image: the new grey frame
+        :param image: the new grey frame (8 bit; normalised as ``tracking.normalise_images`` says)
         :param label_image: its per-pixel labels, or None
         :param predicted: (N, 2) predicted positions in the new frame of the previous frame's features (in the
             order of the previous :class:`TrackedFeatures`), the KLT's starting guess; None starts at zero flow
         :return: the features of the new frame
         """
         t, s = self.config.tracking, self.config.semantics
+        image = normalise_image(image, t.normalise_images)
         ids = np.zeros(0, dtype=np.int64)
         points = np.zeros((0, 2), dtype=np.float32)
         previous = np.zeros((0, 2), dtype=np.float32)

@@ -10,7 +10,7 @@ from tqdm import tqdm
 
 from limo_py.bundle_adjustment import bundle_adjust
 from limo_py.config import LimoConfig
-from limo_py.depth import estimate_depths, index_lidar, project_lidar
+from limo_py.depth import deskew_scan, estimate_depths, index_lidar, project_lidar
 from limo_py.features import FeatureTracker, TrackedFeatures
 from limo_py.ground import fit_ground_plane
 from limo_py.keyframes import Keyframe, KeyframeSelector
@@ -43,8 +43,8 @@ class OdometryStats:
     :param moving_objects: objects judged moving per frame (their edge features are left out)
     :param parked_objects: objects judged parked per frame
     :param seconds: processing time per frame (without reading the files)
-    :param stage_seconds: processing time summed over the frames per stage: ``tracking`` (features), ``depth`` (lidar
-        projection, ground plane, feature depths), ``motion`` (moving objects and frame-to-frame motion), ``backend``
+    :param stage_seconds: processing time summed over the frames per stage: ``tracking`` (features), ``depth`` (deskewing,
+        lidar projection, ground plane, feature depths), ``motion`` (moving objects and frame-to-frame motion), ``backend``
         (keyframes, landmark selection and bundle adjustment)
     """
 
@@ -95,6 +95,7 @@ class LimoOdometry:
         self._previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # ids, depths, camera-to-world pose
         self._last_motion = np.eye(4)
         self._previous_points = np.zeros((0, 2))
+        self._previous_time = -np.inf
 
     def process(self, image: np.ndarray, scan: np.ndarray, time_s: float, label_image: np.ndarray | None = None) -> np.ndarray:
         """
@@ -110,6 +111,31 @@ class LimoOdometry:
         frame = len(self._relative)
         features = self._tracker.track(image, label_image, self._predict())
         after_tracking = time.perf_counter()
+
+        if label_image is not None and c.semantics.moving_object_window_px > 0:
+            objects = object_map(label_image, c.semantics.dynamic_labels)
+            touching = touching_object(objects, features.points, c.semantics.moving_object_window_px)
+        else:
+            touching = np.zeros(len(features.ids), dtype=np.int32)
+        objects_seen = set(np.unique(touching[touching > 0]).tolist())
+        # The motion needs only the previous frame's depths, so it comes first and deskews this frame's scan.
+        if self._previous is None:
+            pose = np.eye(4)
+            moving = objects_seen  # nothing judged yet: every object counts as moving
+        else:
+            motion, moving = self._frame_motion(features, touching, frame)
+            self._last_motion = motion
+            pose = self._previous[2] @ np.linalg.inv(motion)
+        after_motion = time.perf_counter()
+
+        if c.depth.deskew and self._previous is not None and time_s > self._previous_time:
+            scan = deskew_scan(
+                scan[self._near_view(scan)],
+                self._last_motion,
+                self.velo_to_cam,
+                frame_interval_s=time_s - self._previous_time,
+                time_offset_s=c.depth.lidar_time_offset_s,
+            )
         cloud = project_lidar(scan, self.velo_to_cam, self.camera_matrix, self.image_size, min_depth_m=c.depth.min_depth_m)
         fitted = fit_ground_plane(
             cloud,
@@ -131,21 +157,6 @@ class LimoOdometry:
         depths = feature_depths.depth
         after_depth = time.perf_counter()
 
-        if label_image is not None and c.semantics.moving_object_window_px > 0:
-            objects = object_map(label_image, c.semantics.dynamic_labels)
-            touching = touching_object(objects, features.points, c.semantics.moving_object_window_px)
-        else:
-            touching = np.zeros(len(features.ids), dtype=np.int32)
-        objects_seen = set(np.unique(touching[touching > 0]).tolist())
-        if self._previous is None:
-            pose = np.eye(4)
-            moving = objects_seen  # nothing judged yet: every object counts as moving
-        else:
-            motion, moving = self._frame_motion(features, touching, frame)
-            self._last_motion = motion
-            pose = self._previous[2] @ np.linalg.inv(motion)
-
-        after_motion = time.perf_counter()
         reference = self._relative[-1][0] if self._relative else frame
         since_keyframe = np.linalg.inv(self._keyframe_pose[reference]) @ pose if self._keyframe_pose else np.eye(4)
         if self._selector.is_keyframe(time_s, since_keyframe):
@@ -165,17 +176,38 @@ class LimoOdometry:
         self._relative.append((reference, np.linalg.inv(self._keyframe_pose[reference]) @ pose))
         self._previous = (features.ids, depths, pose)
         self._previous_points = features.points
+        self._previous_time = time_s
         self.stats.features.append(len(features.ids))
         self.stats.with_depth.append(int(np.isfinite(depths).sum()))
         self.stats.moving_objects.append(len(moving))
         self.stats.parked_objects.append(len(objects_seen - moving))
         end = time.perf_counter()
         self.stats.seconds.append(end - start)
-        for stage, seconds in zip(
-            STAGES, (after_tracking - start, after_depth - after_tracking, after_motion - after_depth, end - after_motion)
+        for stage, seconds in (
+            ("tracking", after_tracking - start),
+            ("motion", after_motion - after_tracking),
+            ("depth", after_depth - after_motion),
+            ("backend", end - after_depth),
         ):
             self.stats.stage_seconds[stage] += seconds
         return pose
+
+    def _near_view(self, scan: np.ndarray) -> np.ndarray:
+        """
+        The points that can reach the camera's view once deskewed, so that only they are deskewed (a quarter of a
+        scan): ahead of the camera and within its horizontal field of view widened by 10 % and 1 m. A point at the
+        view's edge was measured about 11 ms (plus the clock offset) from the frame time, in which a car moves a few
+        decimetres.
+
+        :param scan: (M, >=3) lidar points
+        :return: (M,) mask
+        """
+        xyz = scan[:, :3]
+        z = np.einsum("nj,j->n", xyz, self.velo_to_cam[2, :3]) + self.velo_to_cam[2, 3]
+        x = np.einsum("nj,j->n", xyz, self.velo_to_cam[0, :3]) + self.velo_to_cam[0, 3]
+        k = self.camera_matrix
+        half_width = 1.1 * max(k[0, 2], self.image_size[0] - k[0, 2]) / k[0, 0]
+        return (z > 0.0) & (np.abs(x) < half_width * z + 1.0)
 
     def _frame_motion(self, features: TrackedFeatures, touching: np.ndarray, frame: int) -> tuple[np.ndarray, set[int]]:
         """

@@ -1,0 +1,196 @@
+"""
+limo_py with and without lidar deskewing (``depth.deskew``) and exposure normalisation (``tracking.normalise_images``)
+against KISS-ICP on the hard synthetic presets, per sequence and per kind of sequence (urban, street, highway), never
+one mean across kinds. Writes ``docs/results/limo_deskew.md`` (after every sequence, so that a cut-short run leaves
+what it measured).
+
+    python benchmarks/limo_deskew.py --data /tmp/limo_deskew                          # the documented run
+    python benchmarks/limo_deskew.py --data /tmp/limo_deskew --frames 40 --seeds 0    # a quick look
+
+limo_py runs as ``limo-run`` does (``run_sequence``), each variant once per pipeline seed, and is scored as
+``limo-eval`` does (``kitti_errors`` over the devkit's segment lengths that fit the path, ``ape_rmse``). KISS-ICP runs
+on the same scans without deskewing and with it (per-point times from the azimuth, as its KITTI-raw loader gives
+them). Sequences are rendered once into ``--data`` (world seed 1) and reused.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from _machine import machine_description
+from _page import write_page
+
+from limo_py.config import LimoConfig
+from limo_py.kitti import KittiFormatError, KittiSequence
+from limo_py.metrics import KITTI_LENGTHS, ape_rmse, kitti_errors
+from limo_py.pipeline import TrackingLostError, run_sequence
+from limo_py.synth import PRESETS, SensorRig, write_sequence
+
+ROOT = Path(__file__).resolve().parent.parent
+HARD_PRESETS = ("00h", "05h", "04h", "01h")
+WORLD_SEED = 1
+#: limo_py's variants: the parameters each changes from the default LimoConfig.
+VARIANTS: dict[str, dict[str, object]] = {
+    "limo_py, no deskew, raw images (before)": {"depth.deskew": False, "tracking.normalise_images": "none"},
+    "limo_py, deskew, raw images": {"depth.deskew": True, "tracking.normalise_images": "none"},
+    "limo_py, deskew, gain normalisation": {"depth.deskew": True, "tracking.normalise_images": "gain"},
+    "limo_py, deskew, CLAHE": {"depth.deskew": True, "tracking.normalise_images": "clahe"},
+}
+
+
+def load_average() -> str:
+    try:
+        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    except OSError:
+        return "n/a"
+
+
+def ensure_sequence(data: Path, preset: str, frames: int, rig: SensorRig, rendered: list[str]) -> KittiSequence:
+    """Render ``preset`` into ``data`` unless a complete render of the same length and size is there."""
+    seq_dir = data / "sequences" / preset
+    if seq_dir.is_dir():
+        try:
+            sequence = KittiSequence(seq_dir)
+            if len(sequence) == frames and sequence.image_size == rig.image_size:
+                return sequence
+        except KittiFormatError:  # a render that was killed part-way
+            pass
+        shutil.rmtree(seq_dir)
+    started = time.perf_counter()
+    write_sequence(data, preset=preset, frames=frames, seed=WORLD_SEED, rig=rig, progress=False)
+    rendered.append(f"{preset} at {(time.perf_counter() - started) / frames:.2f} s/frame")
+    print(f"{preset}: {rendered[-1]}", flush=True)
+    return KittiSequence(seq_dir)
+
+
+def path_length(poses: np.ndarray) -> float:
+    return float(np.sum(np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)))
+
+
+def fitting_lengths(ground_truth: np.ndarray) -> list[float]:
+    """The devkit's segment lengths (100..800 m) that fit the path (50 m or 25 m for a quick look's short paths)."""
+    path = path_length(ground_truth)
+    return [length for length in KITTI_LENGTHS if length < path] or [length for length in (50.0, 25.0) if length < path][:1]
+
+
+def run_kiss_icp(sequence: KittiSequence, *, deskew: bool) -> tuple[np.ndarray, float]:
+    """KISS-ICP (lidar only) over the scans; :return: its poses in camera 0 (through calib.txt's Tr) and s/frame."""
+    from kiss_icp.config import load_config
+    from kiss_icp.kiss_icp import KissICP
+
+    config = load_config(None)
+    config.data.deskew = deskew
+    config.data.max_range = 100.0
+    config.mapping.voxel_size = config.data.max_range / 100.0
+    odometry = KissICP(config)
+    poses, seconds = [], 0.0
+    for index in range(len(sequence)):
+        points = sequence.read_lidar(index)[:, :3].astype(np.float64)
+        # Per-point times in [0, 1] over the sweep from the azimuth, as KISS-ICP's KITTI-raw loader computes them.
+        times = 0.5 * (-np.arctan2(points[:, 1], points[:, 0]) / np.pi + 1.0) if deskew else np.zeros(0)
+        started = time.perf_counter()
+        odometry.register_frame(points, times)
+        seconds += time.perf_counter() - started
+        poses.append(odometry.last_pose.copy())
+    velo_to_cam = sequence.calibration.velo_to_cam
+    return np.array([velo_to_cam @ pose @ np.linalg.inv(velo_to_cam) for pose in poses]), seconds / len(sequence)
+
+
+def scores(ground_truth: np.ndarray, poses: np.ndarray, lengths: list[float]) -> dict[str, float]:
+    t_err, r_err = kitti_errors([(ground_truth, poses)], lengths=lengths)
+    return {"t_err": t_err, "r_err": r_err, "ape": ape_rmse(ground_truth, poses)}
+
+
+def run_limo(
+    sequence: KittiSequence, changes: dict[str, object], seeds: list[int], lengths: list[float]
+) -> tuple[dict[str, float] | None, str]:
+    """One limo_py variant over every pipeline seed; :return: the mean scores (None if a seed lost tracking) and the
+    per-seed t_err with the time per frame."""
+    assert sequence.poses is not None
+    runs, seconds = [], []
+    for seed in seeds:
+        try:
+            poses, stats = run_sequence(sequence, LimoConfig().replace(seed=seed, **changes), progress=False)
+        except TrackingLostError as error:
+            return None, f"seed {seed}: tracking lost ({error})"
+        runs.append(scores(sequence.poses, poses, lengths))
+        seconds.append(stats.seconds_per_frame)
+    mean = {key: float(np.mean([run[key] for run in runs])) for key in runs[0]}
+    mean["seconds"] = float(np.mean(seconds))
+    return mean, " / ".join(f"{run['t_err']:.3f}" for run in runs)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--data", default="/tmp/limo_deskew", help="where the sequences are kept")
+    parser.add_argument("--frames", type=int, default=200, help="frames per sequence (10 Hz)")
+    parser.add_argument("--scale", type=float, default=0.5, help="image scale (1: KITTI's 1241x376)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="limo_py pipeline seeds")
+    parser.add_argument("--presets", nargs="+", default=list(HARD_PRESETS), choices=HARD_PRESETS)
+    parser.add_argument("--results", default=str(ROOT / "docs" / "results" / "limo_deskew.md"))
+    args = parser.parse_args(argv)
+    data, rig = Path(args.data), SensorRig(scale=args.scale)
+    command = "python benchmarks/limo_deskew.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    load_before, started, rendered = load_average(), time.time(), []
+    table = [
+        "| kind | sequence | path (m) | segments (m) | method | t_err (%) | t_err per seed | r_err (deg/100 m) "
+        "| APE RMSE (m) | s/frame |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    by_kind: dict[str, dict[str, list[float]]] = {}
+    for preset in args.presets:
+        kind = PRESETS[preset].kind
+        sequence = ensure_sequence(data, preset, args.frames, rig, rendered)
+        assert sequence.poses is not None
+        lengths = fitting_lengths(sequence.poses)
+        rows: list[tuple[str, dict[str, float] | None, str]] = []
+        for label, changes in VARIANTS.items():
+            rows.append((label, *run_limo(sequence, changes, args.seeds, lengths)))
+        for deskew in (False, True):
+            poses, seconds = run_kiss_icp(sequence, deskew=deskew)
+            kiss = scores(sequence.poses, poses, lengths) | {"seconds": seconds}
+            rows.append((f"KISS-ICP ({'deskew' if deskew else 'no deskew'})", kiss, "deterministic"))
+        segments = ", ".join(f"{length:.0f}" for length in lengths)
+        for label, result, note in rows:
+            cells = (
+                f"tracking lost | {note} | | |"
+                if result is None
+                else f"{result['t_err']:.3f} | {note} | {result['r_err']:.3f} | {result['ape']:.3f} | {result['seconds']:.3f}"
+            )
+            table.append(f"| {kind} | {preset} | {path_length(sequence.poses):.0f} | {segments} | {label} | {cells} |")
+            if result is not None:
+                by_kind.setdefault(kind, {}).setdefault(label, []).append(result["t_err"])
+        print("\n".join(table[-len(rows) :]), flush=True)
+        summary = ["| kind | method | sequences | mean t_err (%) |", "|---|---|---|---|"]
+        for kind_name, methods in by_kind.items():
+            for label, values in methods.items():
+                summary.append(f"| {kind_name} | {label} | {len(values)} | {np.mean(values):.3f} |")
+        minutes = (time.time() - started) / 60.0
+        lines = [
+            f"Machine: {machine_description()}; load average at start {load_before}, now {load_average()}.",
+            f"Command: `{command}` ({minutes:.0f} min so far, rendering {', '.join(rendered) or 'nothing'} included). "
+            f"Sequences: {args.frames} frames, world seed {WORLD_SEED}, scale {args.scale} ({rig.image_size[0]}x"
+            f"{rig.image_size[1]}, 2x2 supersampled), lidar 64 x {rig.azimuth_samples}. limo_py: mean over the pipeline "
+            f"seeds {', '.join(map(str, args.seeds))}, default LimoConfig except the two options named; KISS-ICP "
+            "is deterministic. Segments: the devkit lengths (100..800 m) that fit each path.",
+            "",
+            "## Per kind of sequence (means over the sequences of one kind; never across kinds)",
+            "",
+            *summary,
+            "",
+            "## Per sequence",
+            "",
+            *table,
+        ]
+        write_page(Path(args.results), "limo_py: lidar deskewing and exposure normalisation", "\n".join(lines))
+    print(f"-> {args.results}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
