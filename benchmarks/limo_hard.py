@@ -2,7 +2,7 @@
 limo_py and KISS-ICP on the hard synthetic presets (every difficulty knob on) against the clean ones, per kind of
 sequence (urban, street, highway). Writes ``docs/results/limo_hard.md``.
 
-    python benchmarks/limo_hard.py --data /tmp/limo_hard                 # the documented run (about 1.5 h on 2 cores)
+    python benchmarks/limo_hard.py --data /tmp/limo_hard                 # the documented run (about 40 min on 2 cores)
     python benchmarks/limo_hard.py --data /tmp/limo_hard --frames 60     # a quick look
 
 limo_py runs as ``limo-run`` does (``run_sequence`` with the default ``LimoConfig``) and is scored as ``limo-eval``
