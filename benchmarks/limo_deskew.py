@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 from _machine import machine_description
+from _odometry import fitting_lengths, kiss_icp_poses, load_average, odometry_errors, path_length
 from _page import write_page
 
 from limo_py.config import LimoConfig
 from limo_py.kitti import KittiFormatError, KittiSequence
-from limo_py.metrics import KITTI_LENGTHS, ape_rmse, kitti_errors
 from limo_py.pipeline import TrackingLostError, run_sequence
 from limo_py.synth import PRESETS, SensorRig, write_sequence
 
@@ -41,13 +41,6 @@ VARIANTS: dict[str, dict[str, object]] = {
     "limo_py, deskew, gain normalisation": {"depth.deskew": True, "tracking.normalise_images": "gain"},
     "limo_py, deskew, CLAHE": {"depth.deskew": True, "tracking.normalise_images": "clahe"},
 }
-
-
-def load_average() -> str:
-    try:
-        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
-    except OSError:
-        return "n/a"
 
 
 def ensure_sequence(data: Path, preset: str, frames: int, rig: SensorRig, rendered: list[str]) -> KittiSequence:
@@ -68,44 +61,6 @@ def ensure_sequence(data: Path, preset: str, frames: int, rig: SensorRig, render
     return KittiSequence(seq_dir)
 
 
-def path_length(poses: np.ndarray) -> float:
-    return float(np.sum(np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)))
-
-
-def fitting_lengths(ground_truth: np.ndarray) -> list[float]:
-    """The devkit's segment lengths (100..800 m) that fit the path (50 m or 25 m for a quick look's short paths)."""
-    path = path_length(ground_truth)
-    return [length for length in KITTI_LENGTHS if length < path] or [length for length in (50.0, 25.0) if length < path][:1]
-
-
-def run_kiss_icp(sequence: KittiSequence, *, deskew: bool) -> tuple[np.ndarray, float]:
-    """KISS-ICP (lidar only) over the scans; :return: its poses in camera 0 (through calib.txt's Tr) and s/frame."""
-    from kiss_icp.config import load_config
-    from kiss_icp.kiss_icp import KissICP
-
-    config = load_config(None)
-    config.data.deskew = deskew
-    config.data.max_range = 100.0
-    config.mapping.voxel_size = config.data.max_range / 100.0
-    odometry = KissICP(config)
-    poses, seconds = [], 0.0
-    for index in range(len(sequence)):
-        points = sequence.read_lidar(index)[:, :3].astype(np.float64)
-        # Per-point times in [0, 1] over the sweep from the azimuth, as KISS-ICP's KITTI-raw loader computes them.
-        times = 0.5 * (-np.arctan2(points[:, 1], points[:, 0]) / np.pi + 1.0) if deskew else np.zeros(0)
-        started = time.perf_counter()
-        odometry.register_frame(points, times)
-        seconds += time.perf_counter() - started
-        poses.append(odometry.last_pose.copy())
-    velo_to_cam = sequence.calibration.velo_to_cam
-    return np.array([velo_to_cam @ pose @ np.linalg.inv(velo_to_cam) for pose in poses]), seconds / len(sequence)
-
-
-def scores(ground_truth: np.ndarray, poses: np.ndarray, lengths: list[float]) -> dict[str, float]:
-    t_err, r_err = kitti_errors([(ground_truth, poses)], lengths=lengths)
-    return {"t_err": t_err, "r_err": r_err, "ape": ape_rmse(ground_truth, poses)}
-
-
 def run_limo(
     sequence: KittiSequence, changes: dict[str, object], seeds: list[int], lengths: list[float]
 ) -> tuple[dict[str, float] | None, str]:
@@ -118,7 +73,7 @@ def run_limo(
             poses, stats = run_sequence(sequence, LimoConfig().replace(seed=seed, **changes), progress=False)
         except TrackingLostError as error:
             return None, f"seed {seed}: tracking lost ({error})"
-        runs.append(scores(sequence.poses, poses, lengths))
+        runs.append(odometry_errors(sequence.poses, poses, lengths))
         seconds.append(stats.seconds_per_frame)
     mean = {key: float(np.mean([run[key] for run in runs])) for key in runs[0]}
     mean["seconds"] = float(np.mean(seconds))
@@ -152,8 +107,8 @@ def main(argv: list[str] | None = None) -> int:
         for label, changes in VARIANTS.items():
             rows.append((label, *run_limo(sequence, changes, args.seeds, lengths)))
         for deskew in (False, True):
-            poses, seconds = run_kiss_icp(sequence, deskew=deskew)
-            kiss = scores(sequence.poses, poses, lengths) | {"seconds": seconds}
+            poses, seconds = kiss_icp_poses(sequence, deskew=deskew)
+            kiss = odometry_errors(sequence.poses, poses, lengths) | {"seconds": seconds}
             rows.append((f"KISS-ICP ({'deskew' if deskew else 'no deskew'})", kiss, "deterministic"))
         segments = ", ".join(f"{length:.0f}" for length in lengths)
         for label, result, note in rows:

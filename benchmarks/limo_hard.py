@@ -21,12 +21,12 @@ from pathlib import Path
 
 import numpy as np
 from _machine import machine_description
+from _odometry import fitting_lengths, kiss_icp_poses, load_average, odometry_errors, path_length
 from _page import write_page
 
 import limo_py
 from limo_py.config import LimoConfig
 from limo_py.kitti import KittiFormatError, KittiSequence
-from limo_py.metrics import KITTI_LENGTHS, ape_rmse, kitti_errors
 from limo_py.pipeline import TrackingLostError, run_sequence
 from limo_py.synth import PRESETS, SensorRig, write_sequence
 
@@ -37,13 +37,6 @@ SEED = 1
 PIPELINE_SEEDS = (0, 1)
 #: the sequences this run rendered (the others were in --data already), with their time per frame
 rendered: list[str] = []
-
-
-def load_average() -> str:
-    try:
-        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
-    except OSError:
-        return "n/a"
 
 
 def ensure_sequence(data: Path, preset: str, frames: int, rig: SensorRig) -> KittiSequence:
@@ -65,45 +58,6 @@ def ensure_sequence(data: Path, preset: str, frames: int, rig: SensorRig) -> Kit
     return KittiSequence(seq_dir)
 
 
-def path_length(poses: np.ndarray) -> float:
-    return float(np.sum(np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)))
-
-
-def fitting_lengths(ground_truth: np.ndarray) -> list[float]:
-    """The devkit's segment lengths (100..800 m) that fit the path (50 m or 25 m for a quick look's short paths)."""
-    path = path_length(ground_truth)
-    return [length for length in KITTI_LENGTHS if length < path] or [length for length in (50.0, 25.0) if length < path][:1]
-
-
-def azimuth_times(points: np.ndarray) -> np.ndarray:
-    """Per-point times in [0, 1] over the sweep from the azimuth, as KISS-ICP's KITTI-raw loader computes them."""
-    return 0.5 * (-np.arctan2(points[:, 1], points[:, 0]) / np.pi + 1.0)
-
-
-def run_kiss_icp(sequence: KittiSequence, *, deskew: bool) -> np.ndarray:
-    """KISS-ICP (lidar only) over the scans; :return: its poses converted to camera 0 with calib.txt's Tr."""
-    from kiss_icp.config import load_config
-    from kiss_icp.kiss_icp import KissICP
-
-    config = load_config(None)
-    config.data.deskew = deskew
-    config.data.max_range = 100.0
-    config.mapping.voxel_size = config.data.max_range / 100.0
-    odometry = KissICP(config)
-    poses = []
-    for index in range(len(sequence)):
-        points = sequence.read_lidar(index)[:, :3].astype(np.float64)
-        odometry.register_frame(points, azimuth_times(points) if deskew else np.zeros(0))
-        poses.append(odometry.last_pose.copy())
-    velo_to_cam = sequence.calibration.velo_to_cam
-    return np.array([velo_to_cam @ pose @ np.linalg.inv(velo_to_cam) for pose in poses])
-
-
-def errors(ground_truth: np.ndarray, poses: np.ndarray, lengths: list[float]) -> dict[str, float]:
-    t_err, r_err = kitti_errors([(ground_truth, poses)], lengths=lengths)
-    return {"t_err": t_err, "r_err": r_err, "ape": ape_rmse(ground_truth, poses)}
-
-
 def run_limo(sequence: KittiSequence, truth: np.ndarray, lengths: list[float]) -> tuple[dict[str, float] | None, str]:
     """limo_py over every pipeline seed; :return: the mean errors against ``truth`` (None if a seed lost tracking) and a
     note."""
@@ -113,7 +67,7 @@ def run_limo(sequence: KittiSequence, truth: np.ndarray, lengths: list[float]) -
             poses, stats = run_sequence(sequence, LimoConfig().replace(seed=seed), progress=False)
         except TrackingLostError as error:
             return None, f"seed {seed}: tracking lost ({error})"
-        runs.append(errors(truth, poses, lengths))
+        runs.append(odometry_errors(truth, poses, lengths))
         seconds.append(stats.seconds_per_frame)
     mean = {key: float(np.mean([run[key] for run in runs])) for key in runs[0]}
     spread = ", ".join(f"{run['t_err']:.3f}" for run in runs)
@@ -150,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
             rows: list[tuple[str, dict[str, float] | None]] = [("limo_py", limo)]
             for deskew in (False, True) if family == "hard" else (False,):
                 label = f"KISS-ICP ({'deskew' if deskew else 'no deskew'})"
-                rows.append((label, errors(truth, run_kiss_icp(sequence, deskew=deskew), lengths)))
+                rows.append((label, odometry_errors(truth, kiss_icp_poses(sequence, deskew=deskew)[0], lengths)))
             segments = ", ".join(f"{x:.0f}" for x in lengths)
             for label, e in rows:
                 cells = "tracking lost | | " if e is None else f"{e['t_err']:.3f} | {e['r_err']:.3f} | {e['ape']:.3f}"

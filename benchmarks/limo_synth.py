@@ -27,11 +27,11 @@ from typing import Any
 
 import numpy as np
 from _machine import machine_description
+from _odometry import fitting_lengths, kiss_icp_poses, load_average, odometry_errors
 from _page import write_page
 
 from limo_py.config import LimoConfig
 from limo_py.kitti import KittiFormatError, KittiSequence
-from limo_py.metrics import KITTI_LENGTHS, ape_rmse, kitti_errors
 from limo_py.pipeline import STAGES, run_sequence
 from limo_py.plots import plot_errors, plot_trajectories
 from limo_py.synth import SensorRig, write_sequence
@@ -44,13 +44,6 @@ TUNING = [("t01", "01", 0), ("t04", "04", 0), ("t01b", "01", 3), ("t04b", "04", 
 #: pipeline (RANSAC) seeds every limo_py figure is averaged over
 PIPELINE_SEEDS = (0, 1, 2)
 GA_DIR = ROOT / "benchmarks" / "runs" / "limo_synth_ga"
-
-
-def load_average() -> str:
-    try:
-        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
-    except OSError:
-        return "n/a"
 
 
 def ensure_sequence(data: Path, name: str, preset: str, seed: int, frames: int, rig: SensorRig) -> KittiSequence:
@@ -67,40 +60,6 @@ def ensure_sequence(data: Path, name: str, preset: str, seed: int, frames: int, 
     return KittiSequence(seq_dir)
 
 
-def fitting_lengths(ground_truth: np.ndarray) -> list[float]:
-    """The KITTI segment lengths that fit the path (at least one; 50 m and 25 m for short paths)."""
-    path = float(np.sum(np.linalg.norm(np.diff(ground_truth[:, :3, 3], axis=0), axis=1)))
-    lengths = [length for length in KITTI_LENGTHS if length < path]
-    return lengths or [length for length in (50.0, 25.0) if length < path][:1]
-
-
-def run_kiss_icp(sequence: KittiSequence) -> tuple[np.ndarray, float]:
-    """KISS-ICP (lidar only) over the scans; poses converted to camera 0 like KITTI's ground truth."""
-    from kiss_icp.config import load_config
-    from kiss_icp.kiss_icp import KissICP
-
-    config = load_config(None)
-    config.data.deskew = False  # the synthetic scans are captured instantaneously
-    config.data.max_range = 100.0
-    config.mapping.voxel_size = config.data.max_range / 100.0
-    odometry = KissICP(config)
-    poses, seconds = [], []
-    for index in range(len(sequence)):
-        points = sequence.read_lidar(index)[:, :3].astype(np.float64)
-        start = time.perf_counter()
-        odometry.register_frame(points, np.zeros(len(points)))
-        seconds.append(time.perf_counter() - start)
-        poses.append(odometry.last_pose.copy())
-    velo_to_cam = sequence.calibration.velo_to_cam
-    camera = np.array([velo_to_cam @ pose @ np.linalg.inv(velo_to_cam) for pose in poses])
-    return camera, float(np.mean(seconds))
-
-
-def evaluate(ground_truth: np.ndarray, poses: np.ndarray, lengths: list[float]) -> dict[str, float]:
-    t_err, r_err = kitti_errors([(ground_truth, poses)], lengths=lengths)
-    return {"t_err": t_err, "r_err": r_err, "ape": ape_rmse(ground_truth, poses)}
-
-
 def limo_on(sequence: KittiSequence, config: LimoConfig) -> tuple[np.ndarray, float]:
     poses, stats = run_sequence(sequence, config, progress=False)
     return poses, stats.seconds_per_frame
@@ -111,7 +70,7 @@ def limo_seeds(
 ) -> tuple[dict[str, float], np.ndarray, float]:
     """limo_py with every pipeline seed: mean errors, the seed-0 poses (for the plots) and the mean s/frame."""
     runs = [limo_on(sequence, config.replace(seed=seed)) for seed in PIPELINE_SEEDS]
-    errors = [evaluate(sequence.poses, poses, lengths) for poses, _ in runs]
+    errors = [odometry_errors(sequence.poses, poses, lengths) for poses, _ in runs]
     mean = {key: float(np.mean([e[key] for e in errors])) for key in errors[0]}
     return mean, runs[0][0], float(np.mean([seconds for _, seconds in runs]))
 
@@ -198,7 +157,7 @@ def speed_section(data: Path, frames: int, repeats: int, cores: str) -> list[str
         _, stats = run_sequence(sequence, LimoConfig(), progress=False)
         limo_seconds.append(stats.seconds_per_frame)
         stages.append({stage: seconds / len(stats.seconds) for stage, seconds in stats.stage_seconds.items()})
-        kiss_seconds.append(run_kiss_icp(sequence)[1])
+        kiss_seconds.append(kiss_icp_poses(sequence, deskew=False)[1])
     limo, kiss = float(np.median(limo_seconds)), float(np.median(kiss_seconds))
     per_stage = {stage: float(np.median([s[stage] for s in stages])) for stage in STAGES}
     return [
@@ -271,8 +230,8 @@ def main(argv: list[str] | None = None) -> int:
         truth = sequence.poses
         lengths = fitting_lengths(truth)
         limo_errors, limo_poses, limo_seconds = limo_seeds(sequence, LimoConfig(), lengths)
-        kiss_poses, kiss_seconds = run_kiss_icp(sequence)
-        kiss_errors = evaluate(truth, kiss_poses, lengths)
+        kiss_poses, kiss_seconds = kiss_icp_poses(sequence, deskew=False)
+        kiss_errors = odometry_errors(truth, kiss_poses, lengths)
         results[name] = {"truth": truth, "lengths": lengths, "limo": limo_poses}
         results[name].update({"limo_py": limo_errors, "KISS-ICP": kiss_errors})
         for label, e, seconds in (("limo_py", limo_errors, limo_seconds), ("KISS-ICP", kiss_errors, kiss_seconds)):
