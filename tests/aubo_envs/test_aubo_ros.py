@@ -154,9 +154,14 @@ def test_commands_outside_the_limits_are_refused_before_anything_is_sent(sim_nod
     backend = backend_on(sim_node, speed_scale=1.0)
     backend.reset(np.zeros(6))
     listener = Listener(sim_node.command_topic, load_ros().JointTrajectoryMsg)
-    backend.command(np.zeros(6))
-    listener.wait_for(1)
-    assert listener.count() == 1  # the listener hears what is sent
+    # On a loaded machine a connection can stand before rospy delivers on it: command until the listener hears one.
+    for _ in range(5):
+        backend.command(np.zeros(6))
+        listener.wait_for(1, timeout=2.0)
+        if listener.count():
+            break
+    heard = listener.count()
+    assert heard >= 1  # the listener hears what is sent
     before = backend.read().positions
     with pytest.raises(CommandRefused, match=r"wrist1=3\.500 rad outside \[-3\.04, 3\.04\]; nothing was sent"):
         backend.command(np.array([0.0, 0.0, 0.0, 3.5, 0.0, 0.0]))
@@ -168,7 +173,7 @@ def test_commands_outside_the_limits_are_refused_before_anything_is_sent(sim_nod
     with pytest.raises(CommandRefused, match="shoulder=-4.000 rad outside"):
         backend.reset(np.array([-4.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
     time.sleep(0.3)
-    assert listener.count() == 1
+    assert listener.count() == heard
     np.testing.assert_allclose(backend.read().positions, before, atol=1e-3)
 
     # Something else moves the arm (a second client here): the first one refuses to drive from a stale set-point.
