@@ -31,7 +31,7 @@ def test_table_3_2_tiny_run_counts_steps_and_resumes(tmp_path: Path) -> None:
     argv = [
         "--envs", "FetchReach-v4", "--settings", "DDPG+HER", "--seeds", "1", "--epochs", str(epochs),
         "--n-cycles", str(n_cycles), "--n-batches", "1", "--n-envs", str(n_envs), "--executor", "serial",
-        "--out", str(tmp_path),
+        "--out", str(tmp_path), "--floor-episodes", "5",
     ]  # fmt: skip
     committed_page = (DOCS_RESULTS / "table_3_2.md").read_bytes()
     assert main_guard(table_3_2.main, argv) == 0
@@ -136,8 +136,9 @@ def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
     assert beyond.steps_to_threshold({"metrics": {"epochs_to_target": None, "env_steps": [2000]}}) is None
 
     argv = [
-        "--settings", "AACHER A2C5 UTD1", "--seeds", "0", "--max-steps", "200", "--epoch-steps", "100",
+        "--settings", "AACHER A10C10 UTD0.15", "--seeds", "0", "--max-steps", "200", "--epoch-steps", "100",
         "--test-episodes", "2", "--final-episodes", "3", "--executor", "serial", "--out", str(tmp_path),
+        "--floor-episodes", "3",
     ]  # fmt: skip
     assert main_guard(beyond.main, argv) == 0
     record = json.loads((tmp_path / "beyond_fetchpush.jsonl").read_text())
@@ -145,7 +146,7 @@ def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
     assert record["metrics"]["env_steps"][: record["metrics"]["epochs_run"]] == [100, 200][: record["metrics"]["epochs_run"]]
     assert record["metrics"]["final"]["episodes"] == 3
     page = (tmp_path / "beyond_fetchpush.md").read_text()
-    assert "| AACHER A2C5 UTD1 | 1 |" in page and "Do-nothing floor on FetchPush-v4" in page
+    assert "| AACHER A10C10 UTD0.15 | 1 |" in page and "Do-nothing floor on FetchPush-v4" in page
     best, final = max(record["metrics"]["success"]), record["metrics"]["final"]
     # the best test and the final success side by side, the latter with the floor on its own episodes
     assert f"| {best:.2f} | {final['success']:.2f} (floor {final['floor_success']:.2f}) |" in page

@@ -49,7 +49,7 @@ from benchmarks.reproduce.common import (
 from sb3_aacher.experiment import RunSpec
 
 #: ``--smoke``: the flags it overrides
-SMOKE = {"seeds": "0", "max_steps": 2000, "epoch_steps": 2000, "test_episodes": 5, "final_episodes": 5}
+SMOKE = {"seeds": "0", "max_steps": 2000, "epoch_steps": 2000, "test_episodes": 5, "final_episodes": 5, "floor_episodes": 5}
 
 ENV_ID = "FetchPush-v4"
 THRESHOLD = 0.85
@@ -198,7 +198,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.envs != ENV_ID:
         raise UsageError(f"--envs {args.envs!r}: this script runs {ENV_ID} only")
     check_positive(max_steps=args.max_steps, epoch_steps=args.epoch_steps, test_episodes=args.test_episodes)
-    check_positive(final_episodes=args.final_episodes, workers=args.workers)
+    check_positive(final_episodes=args.final_episodes, workers=args.workers, floor_episodes=args.floor_episodes)
     if args.epoch_steps % STEPS_PER_CYCLE or args.max_steps % args.epoch_steps:
         raise UsageError(
             f"--epoch-steps {args.epoch_steps} must be a multiple of {STEPS_PER_CYCLE}, and --max-steps {args.max_steps} "
@@ -206,7 +206,6 @@ def main(argv: Sequence[str] | None = None) -> None:
         )
 
     results = out / "beyond_fetchpush.jsonl"
-    floor = floors([ENV_ID], out / "floors.json")[ENV_ID]
     if not args.report_only:
         specs = [build_spec(s, args) for s in settings]
         run_all(
@@ -220,6 +219,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         )
     command = command_line("beyond_fetchpush", argv)
     records = load_records(results)
+    if pages:
+        floor = floors([ENV_ID], out / "floors.json", args.floor_episodes)[ENV_ID]
     for page in pages:
         render(records, floor, page, command, args.max_steps, args.final_episodes)
 

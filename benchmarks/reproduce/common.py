@@ -373,6 +373,12 @@ def add_common_arguments(parser: argparse.ArgumentParser, *, default_envs: str, 
     )
     parser.add_argument("--timeout", type=float, default=None, help="seconds per run before it is killed (default none)")
     parser.add_argument(
+        "--floor-episodes",
+        type=int,
+        default=100,
+        help="do-nothing episodes behind each env's floor on the page, measured once into <out>/floors.json (default 100)",
+    )
+    parser.add_argument(
         "--schedule",
         default="authors",
         choices=SCHEDULES,

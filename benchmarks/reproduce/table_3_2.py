@@ -53,7 +53,7 @@ from benchmarks.reproduce.common import (
 from sb3_aacher.experiment import RunSpec
 
 #: ``--smoke``: the flags it overrides
-SMOKE = {"seeds": "0", "epochs": 1, "n_cycles": 1, "n_batches": 2}
+SMOKE = {"seeds": "0", "epochs": 1, "n_cycles": 1, "n_batches": 2, "floor_episodes": 10}
 
 SETTINGS = ("DDPG+HER", "GA+DDPG+HER", "DDPG", "PPO", "A2C")
 THRESHOLD = 0.85
@@ -291,11 +291,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     if not settings or set(settings) - set(SETTINGS):
         raise UsageError(f"--settings {args.settings!r}: choose from {', '.join(SETTINGS)}")
     check_positive(epochs=args.epochs, workers=args.workers, n_envs=args.n_envs, n_cycles=args.n_cycles or 1)
+    check_positive(floor_episodes=args.floor_episodes)
     if args.n_batches is not None and args.n_batches < 0:
         raise UsageError(f"--n-batches {args.n_batches}: must be >= 0")
 
     results = out / "table_3_2.jsonl"
-    env_floors = floors(envs, out / "floors.json")
     specs = [build_specs(setting, env_id, args) for env_id in envs for setting in settings]
     if not args.report_only:
         run_all(
@@ -309,6 +309,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         )
     command = command_line("table_3_2", argv)
     records = load_records(results)
+    env_floors = floors(envs, out / "floors.json", args.floor_episodes) if pages else {}
     for page in pages:
         render(records, env_floors, page, command)
 

@@ -53,7 +53,7 @@ from benchmarks.reproduce.common import (
 from sb3_aacher.experiment import RunSpec
 
 #: ``--smoke``: the flags it overrides
-SMOKE = {"seeds": "0", "epochs": 1, "n_cycles": 1, "test_episodes": 10}
+SMOKE = {"seeds": "0", "epochs": 1, "n_cycles": 1, "test_episodes": 10, "floor_episodes": 10}
 
 #: setting -> (actors, critics)
 SETTINGS = {"DDPG+HER": (1, 1), "A10C10": (10, 10), "A20C20": (20, 20)}
@@ -269,10 +269,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     except ValueError:
         raise UsageError(f"--n-envs {args.n_envs!r}: use worker counts such as '1,6'") from None
     check_positive(epochs=args.epochs, workers=args.workers, n_cycles=args.n_cycles, test_episodes=args.test_episodes)
-    check_positive(**{f"n_envs {n}": n for n in budgets})
+    check_positive(floor_episodes=args.floor_episodes, **{f"n_envs {n}": n for n in budgets})
 
     results = out / "table_4_1.jsonl"
-    env_floors = floors(envs, out / "floors.json")
     specs = [build_spec(s, env_id, n, args) for n in budgets for env_id in envs for s in settings]
     if not args.report_only:
         run_all(
@@ -286,6 +285,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         )
     command = command_line("table_4_1", argv)
     records = load_records(results)
+    env_floors = floors(envs, out / "floors.json", args.floor_episodes) if pages else {}
     for page in pages:
         render(records, env_floors, page, command)
 

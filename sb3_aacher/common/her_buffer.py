@@ -23,6 +23,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import HerReplayBuffer
+from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize
@@ -130,19 +131,29 @@ class FastHerReplayBuffer(HerReplayBuffer):
         strategy = _goal_strategy(goal_selection_strategy)
         if not n_sampled_goal >= 0:
             raise ValueError(f"n_sampled_goal must be at least 0, got {n_sampled_goal!r}")
-        super().__init__(
+        # HerReplayBuffer.__init__'s attributes, but the info dicts only when they are stored: SB3 builds one empty dict
+        # per slot either way (a million dicts: seconds to build, and to pickle with every save_replay_buffer).
+        DictReplayBuffer.__init__(
+            self,
             buffer_size,
             observation_space,
             action_space,
-            env,
             device=device,
             n_envs=n_envs,
             optimize_memory_usage=optimize_memory_usage,
             handle_timeout_termination=handle_timeout_termination,
-            n_sampled_goal=n_sampled_goal,
-            goal_selection_strategy=strategy,
-            copy_info_dict=copy_info_dict,
         )
+        self.env = env
+        self.copy_info_dict = copy_info_dict
+        self.goal_selection_strategy = strategy
+        self.n_sampled_goal = n_sampled_goal
+        self.her_ratio = 1 - (1.0 / (self.n_sampled_goal + 1))
+        slots = self.buffer_size if copy_info_dict else 0
+        self.infos = np.array([[{} for _ in range(self.n_envs)] for _ in range(slots)], dtype=object)
+        self.infos = self.infos.reshape(slots, self.n_envs)
+        self.ep_start = np.zeros((self.buffer_size, self.n_envs), dtype=np.int64)
+        self.ep_length = np.zeros((self.buffer_size, self.n_envs), dtype=np.int64)
+        self._current_ep_start = np.zeros(self.n_envs, dtype=np.int64)
         self._reset_caches()
 
     def _reset_caches(self) -> None:

@@ -192,7 +192,9 @@ def test_runs_on_cuda():
 
 
 def test_a3c3_her_learns_fetch_reach():
-    """Fixed seed, 1500 steps, observations normalised as in the paper: test success goes from ~0.1 to at least 0.9."""
+    """Fixed seed, 800 steps, observations normalised as in the paper: test success goes from ~0.1 to at least 0.9.
+
+    (Seeds 0-2 reach 1.0 at 800 steps; seed 2 reaches 0.8 at 600.)"""
     env = VecNormalize(DummyVecEnv([lambda: gym.make("FetchReach-v4")]), norm_obs=True, norm_reward=False, clip_obs=5.0)
     model = AACHER(
         "MultiInputPolicy",
@@ -200,13 +202,13 @@ def test_a3c3_her_learns_fetch_reach():
         n_actors=3,
         n_critics=3,
         gamma=0.95,
-        learning_starts=300,
+        learning_starts=200,
         clip_return=True,
         policy_kwargs=dict(net_arch=[64, 64]),
         seed=2,
         **{**HER, "replay_buffer_class": FastHerReplayBuffer},  # SB3's batches, sampled faster
     )
-    model.learn(1500)
+    model.learn(800)
     env.training = False
     eval_env = DummyVecEnv([lambda: gym.make("FetchReach-v4")])
     eval_env.seed(123)

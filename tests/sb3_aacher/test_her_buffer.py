@@ -130,6 +130,23 @@ def test_unknown_strategy_and_negative_n_sampled_goal_are_refused(venv):
         make(FastHerReplayBuffer, venv, 100, n_sampled_goal=-1)
 
 
+@pytest.mark.parametrize("copy_info_dict", [False, True])
+def test_built_as_sb3s_buffer_but_without_a_dict_per_slot_unless_infos_are_stored(venv, copy_info_dict):
+    ours = make(FastHerReplayBuffer, venv, copy_info_dict=copy_info_dict)
+    sb3 = make(HerReplayBuffer, venv, copy_info_dict=copy_info_dict)
+    assert set(vars(ours)) == set(vars(sb3)) | {"_valid", "_reward_source", "_reward_fn"}
+    for name, theirs in vars(sb3).items():
+        mine = getattr(ours, name)
+        if name == "infos":
+            assert mine.shape == ((sb3.buffer_size if copy_info_dict else 0), venv.num_envs) and mine.dtype == object
+        elif isinstance(theirs, dict) and all(isinstance(v, np.ndarray) for v in theirs.values()):
+            assert mine.keys() == theirs.keys() and all(np.array_equal(mine[k], theirs[k]) for k in theirs)
+        elif isinstance(theirs, np.ndarray):
+            assert mine.dtype == theirs.dtype and np.array_equal(mine, theirs), name
+        else:
+            assert mine == theirs, name
+
+
 @pytest.mark.parametrize(
     "strategy, kwargs", [("future", {}), ("final", {}), ("episode", {}), ("future", dict(copy_info_dict=True))]
 )
