@@ -335,7 +335,12 @@ def start(out: str | Path, config: TuneConfig, *, progress: bool = True, executo
 
 
 def resume(
-    out: str | Path, *, progress: bool = True, repair: bool = False, executor: Executor | None = None, **overrides: Any
+    out: str | Path,
+    *,
+    progress: bool = True,
+    repair: bool = False,
+    executor: Executor | str | None = None,
+    **overrides: Any,
 ) -> RunSummary:
     """Continue the run in ``out`` from its checkpoint and journal; ``overrides`` may change how it executes
     (``executor``, ``workers``, ``dask_address``, ``timeout``), not what it searches.
@@ -345,8 +350,10 @@ def resume(
     rebuilt by replaying the GA over the journal (it is deterministic for its seed and lag history), and only once
     that replay matches the journal: bad journal lines are moved to ``journal.dropped.jsonl`` (their evaluations run
     again) and a damaged checkpoint to ``checkpoint.damaged.json``, each after saying so. ``executor`` is as for
-    :func:`start`.
+    :func:`start`, or the name of the kind to build instead of the run's (``ga-tune resume --executor serial``).
     """
+    if isinstance(executor, str):  # a kind, not an executor: an override like the workers
+        overrides["executor"], executor = executor, None
     run = RunDirectory(out)
     stored = run.read_config()
     allowed = {"executor", "workers", "dask_address", "timeout"}

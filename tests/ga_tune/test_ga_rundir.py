@@ -489,3 +489,13 @@ def test_scan_and_drop_lines_number_lines_alike_and_keep_bytes(tmp_path):
 def lines_of_a_run(tmp_path):
     start(tmp_path / "run", small_config(generations=0), progress=False)
     return lines(tmp_path / "run" / "journal.jsonl")
+
+
+def test_resume_takes_the_executor_by_name(tmp_path, space_file):
+    out = tmp_path / "run"
+    assert main(start_argv(out, space_file, "--population", "2", "--generations", "1")) == 0
+    journal = lines(out / "journal.jsonl")
+    # The CLI passes --executor as a name; it once reached the tuner as if it were an executor object.
+    assert main(["resume", str(out), "--executor", "serial", "--no-progress", "--no-report"]) == 0
+    assert resume(out, progress=False, executor="process", workers=2).evaluations == len(journal)
+    assert lines(out / "journal.jsonl") == journal
