@@ -62,13 +62,14 @@ from _page import write_page  # noqa: E402
 
 from ga_tune.config import DEFAULTS as GA_DEFAULTS  # noqa: E402
 from ga_tune.config import TuneConfig  # noqa: E402
+from ga_tune.engine import Candidate  # noqa: E402
 from ga_tune.errors import ConfigError  # noqa: E402
 from ga_tune.executors import EvalTask, make_executor  # noqa: E402
 from ga_tune.journal import Journal, RecordKeys, atomic_write_text  # noqa: E402
 from ga_tune.report import describe_origin  # noqa: E402
-from ga_tune.space import SearchSpace, genome_key  # noqa: E402
+from ga_tune.space import SearchSpace  # noqa: E402
 from ga_tune.targets import get_target  # noqa: E402
-from ga_tune.tuner import RunDirectory, best_record  # noqa: E402
+from ga_tune.tuner import RunDirectory, best_record, journal_record  # noqa: E402
 from limo_py.metrics import KITTI_LENGTHS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -464,23 +465,8 @@ def run_random(settings: Settings, seed: int, count: int) -> list[dict[str, Any]
         try:
             for result in pool.run(tasks):
                 params, pipeline_seed = candidates[result.eval_id]
-                record = {
-                    "eval_id": result.eval_id,
-                    "generation": None,
-                    "genome": genome_key(space.encode(params)),
-                    "params": params,
-                    "seed": pipeline_seed,
-                    "origin": "random search",
-                    "status": result.status,
-                    "fitness": result.fitness,
-                    "fitness_per_seed": result.fitness_per_seed,
-                    "metrics": result.metrics,
-                    "error": result.error,
-                    "wall_time": result.wall_time,
-                    "worker": result.worker,
-                    "finished_at": time.time(),
-                    "cached_from": None,
-                }
+                candidate = Candidate(result.eval_id, space.encode(params), pipeline_seed, "random search")
+                record = journal_record(candidate, params, None, result)
                 journal.append(record)
                 done[result.eval_id] = record
                 print(f"random search seed {seed}: {len(done)} / {count}, fitness {result.fitness}", flush=True)

@@ -198,7 +198,8 @@ def ga_fitness(record: dict[str, Any]) -> float:
     return record["fitness"] if record["status"] == "ok" else -math.inf
 
 
-def _record(candidate: Candidate, params: dict, generation: int, result: EvalResult) -> dict[str, Any]:
+def journal_record(candidate: Candidate, params: dict, generation: int | None, result: EvalResult) -> dict[str, Any]:
+    """The journal line of ``candidate``'s evaluation (``generation`` None outside a GA, e.g. random search)."""
     return {
         "eval_id": candidate.eval_id,
         "generation": generation,
@@ -577,7 +578,7 @@ def _run(
             key = space.setting_key(params)
             if running_setting.get(key) == result.eval_id:
                 del running_setting[key]
-            record = _record(candidate, params, ga.generation_of(candidate.eval_id), result)
+            record = journal_record(candidate, params, ga.generation_of(candidate.eval_id), result)
             if record["status"] == "ok":
                 cache[key] = record
             finish(record)
