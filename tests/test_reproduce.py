@@ -106,7 +106,7 @@ def test_a_killed_run_resumes_from_its_checkpoint_which_goes_once_its_line_is_wr
 def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
     from benchmarks.reproduce import beyond_fetchpush as beyond
 
-    args = argparse.Namespace(epoch_steps=2000, max_steps=100_000, test_episodes=50, final_episodes=100)
+    args = argparse.Namespace(epoch_steps=2000, max_steps=100_000, test_episodes=50, final_episodes=100, schedule="per-step")
     spec = beyond.build_spec("AACHER A10C10 UTD0.15", args)
     assert (spec.algo, spec.schedule["n_batches"], spec.schedule["n_cycles"], spec.schedule["n_epochs"]) == (
         "aacher",
@@ -132,6 +132,28 @@ def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
     spec_fields = {k: tuple(v) if isinstance(v, list) and k == "norm_obs_keys" else v for k, v in committed["spec"].items()}
     assert RunSpec(**spec_fields).key(committed["seed"]) == committed["key"]
     assert RunSpec(**{**spec_fields, "normalize": False}).key(committed["seed"]) != committed["key"]
+    # Under the per-step schedule every committed candidate and reference keeps its key (so its run is not repeated).
+    for line in (REPRODUCE / "runs" / "beyond_fetchpush.jsonl").read_text().splitlines():
+        done = json.loads(line)
+        assert beyond.build_spec(done["setting"], args).key(done["seed"]) == done["key"], done["setting"]
+    # The authors' schedule: one target update per cycle of 40 gradient steps, Xavier init kept beside layer norm.
+    authors = argparse.Namespace(**{**vars(args), "schedule": "authors"})
+    ln = beyond.build_spec("AACHER A1C1 GA B2048 UTD0.4 LN", authors)
+    assert (ln.hyperparams["target_update_interval"], ln.normalize_kwargs["raw_clip_obs"]) == (40, 200.0)
+    xavier_and_ln = {"net_arch": [256, 256, 256], "layer_norm": True, "weight_init": "xavier_uniform"}
+    assert ln.hyperparams["policy_kwargs"] == xavier_and_ln
+    redq = beyond.build_spec("AACHER A1C10 M2 GA B256 UTD0.4", authors).hyperparams
+    assert (redq["n_critics"], redq["target_reduction"], redq["n_target_critics"]) == (10, "min_subset", 2)
+    # The same compute as the best setting: its batch, network and gradient steps, rl-zoo3's values for the rest.
+    best = beyond.build_spec(beyond.BEST, authors)
+    for setting, algo in [("DDPG+HER (same compute)", "ddpg"), ("TQC+HER (same compute)", "tqc")]:
+        same = beyond.build_spec(setting, authors)
+        assert (same.algo, same.schedule, same.hyperparams["gamma"], same.normalize) == (algo, best.schedule, 0.95, False)
+        assert same.hyperparams["batch_size"] == best.hyperparams["batch_size"] == 2048
+        assert same.hyperparams["policy_kwargs"]["net_arch"] == best.hyperparams["policy_kwargs"]["net_arch"]
+    assert beyond.build_spec("TQC+HER (same compute)", authors).hyperparams["policy_kwargs"]["n_critics"] == 2
+    with pytest.raises(UsageError, match="one actor and one critic already"):
+        beyond.build_spec("AACHER A1C1 (same compute)", authors)  # while the best is A1C1, it is its own reference
     assert beyond.steps_to_threshold({"metrics": {"epochs_to_target": 2, "env_steps": [2000, 4000, 6000]}}) == 4000
     assert beyond.steps_to_threshold({"metrics": {"epochs_to_target": None, "env_steps": [2000]}}) is None
 
@@ -146,7 +168,7 @@ def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
     assert record["metrics"]["env_steps"][: record["metrics"]["epochs_run"]] == [100, 200][: record["metrics"]["epochs_run"]]
     assert record["metrics"]["final"]["episodes"] == 3
     page = (tmp_path / "beyond_fetchpush.md").read_text()
-    assert "| AACHER A10C10 UTD0.15 | 1 |" in page and "Do-nothing floor on FetchPush-v4" in page
+    assert "| AACHER A10C10 UTD0.15 | authors' | 1 |" in page and "Do-nothing floor on FetchPush-v4" in page
     best, final = max(record["metrics"]["success"]), record["metrics"]["final"]
     # the best test and the final success side by side, the latter with the floor on its own episodes
     assert f"| {best:.2f} | {final['success']:.2f} (floor {final['floor_success']:.2f}) |" in page
@@ -159,7 +181,7 @@ def test_the_tuned_fetchpush_config_is_the_beyond_page_candidate_it_cites() -> N
     from benchmarks.reproduce import beyond_fetchpush as beyond
     from benchmarks.reproduce.common import ZOO_CONFIGS, zoo_gradient_steps, zoo_hyperparams
 
-    args = argparse.Namespace(epoch_steps=2000, max_steps=100_000, test_episodes=50, final_episodes=100)
+    args = argparse.Namespace(epoch_steps=2000, max_steps=100_000, test_episodes=50, final_episodes=100, schedule="per-step")
     candidate = "AACHER A1C1 GA B2048 UTD0.4"
     measured = beyond.build_spec(candidate, args)
     assert zoo_hyperparams("aacher_tuned.yml", beyond.ENV_ID) == measured.hyperparams

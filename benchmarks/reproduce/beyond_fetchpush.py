@@ -8,10 +8,15 @@ episodes; a run stops at its first test with success >= 0.85 (that test's env-st
 
 - ``AACHER ...``: :class:`sb3_aacher.AACHER` candidates (``CANDIDATES``): the paper's setup (``zoo_configs/aacher.yml``)
   or, for ``AACHER A1C1 GA ...``, baselines' DDPG+HER with Table 3.1's GA values (``ddpg_her_ga.yml``), with the
-  ensemble size, update-to-data ratio (gradient steps per env step), batch and layer norm changed
+  ensemble size, update-to-data ratio (gradient steps per env step), batch and layer norm changed; ``M2``: REDQ's
+  target, the minimum over 2 target critics drawn at each gradient step. ``--schedule`` (default ``authors``: one
+  target update per cycle, and the configs' other authors' options) applies to them; the rows measured before
+  2026-12-18 ran ``per-step``, and keep their keys under it
 - ``DDPG+HER (rl-zoo)``: SB3 DDPG + HER with rl-zoo3's FetchPush hyperparameters (``tqc.yml``: rl-zoo3 has no DDPG
   entry for Fetch) and its usual Gaussian noise 0.1
 - ``TQC+HER (rl-zoo)``: sb3-contrib TQC + HER with rl-zoo3's FetchPush hyperparameters, unnormalised as there
+- ``... (same compute)``: the same at the compute of ``BEST`` (its batch, network and gradient steps per env step;
+  rl-zoo3's values for the rest), and AACHER ``BEST`` with one actor and one critic
 
 rl-zoo3 updates after every env step (``train_freq 1``); here every setting collects 2 episodes (100 steps) and then
 takes ``UTD x 100`` gradient steps, the same number. Results go to ``<out>/beyond_fetchpush.jsonl`` (a rerun skips
@@ -24,6 +29,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +49,7 @@ from benchmarks.reproduce.common import (
     plot_curves,
     resolve_outputs,
     run_all,
+    schedule_label,
     write_page,
     zoo_model_and_normalize,
 )
@@ -68,6 +75,7 @@ RL_ZOO_FETCH = {
 
 #: one actor and one critic: with ``ddpg_her_ga.yml``'s terms, AACHER is baselines' DDPG+HER with Table 3.1's GA values
 A1C1 = {"n_actors": 1, "n_critics": 1}
+MIN_OF_2 = {"target_reduction": "min_subset", "n_target_critics": 2}
 
 #: AACHER candidates: (zoo_configs file whose FetchPush entry is the base, changes to it, update-to-data ratio)
 CANDIDATES: dict[str, tuple[str, dict, float]] = {
@@ -95,9 +103,16 @@ CANDIDATES: dict[str, tuple[str, dict, float]] = {
         {**A1C1, "batch_size": 2048, "learning_rate": 2e-3, "actor_learning_rate": 2e-3, "critic_learning_rate": 2e-3},
         0.4,
     ),
+    # REDQ's target (Chen et al. 2021; with HER, Hiraoka 2023): the minimum over M of the target critics, drawn per step
+    "AACHER A1C2 M2 GA B2048 UTD0.4": ("ddpg_her_ga.yml", {**A1C1, "n_critics": 2, "batch_size": 2048, **MIN_OF_2}, 0.4),
+    "AACHER A1C5 M2 GA B512 UTD0.4": ("ddpg_her_ga.yml", {**A1C1, "n_critics": 5, "batch_size": 512, **MIN_OF_2}, 0.4),
+    "AACHER A1C10 M2 GA B256 UTD0.4": ("ddpg_her_ga.yml", {**A1C1, "n_critics": 10, "batch_size": 256, **MIN_OF_2}, 0.4),
 }
+#: the candidate whose compute (batch, network, gradient steps per env step) the "same compute" references get
+BEST = "AACHER A1C1 GA B2048 UTD0.4"
 REFERENCES = ("DDPG+HER (rl-zoo)", "TQC+HER (rl-zoo)")
-SETTINGS = (*CANDIDATES, *REFERENCES)
+SAME_COMPUTE = ("AACHER A1C1 (same compute)", "DDPG+HER (same compute)", "TQC+HER (same compute)")
+SETTINGS = (*CANDIDATES, *REFERENCES, *SAME_COMPUTE)
 
 
 def build_spec(setting: str, args: argparse.Namespace) -> RunSpec:
@@ -113,10 +128,24 @@ def build_spec(setting: str, args: argparse.Namespace) -> RunSpec:
     if setting in CANDIDATES:
         config_file, changes, utd = CANDIDATES[setting]
         schedule["n_batches"] = round(utd * STEPS_PER_CYCLE)
-        # the candidates were measured with SB3's per-step target schedule, which they keep
-        base, _ = zoo_model_and_normalize(config_file, ENV_ID, "per-step", schedule["n_batches"])
+        base, normalize_kwargs = zoo_model_and_normalize(config_file, ENV_ID, args.schedule, schedule["n_batches"])
         hyperparams = {**base, **changes}
-        return RunSpec(algo="aacher", schedule=schedule, hyperparams=hyperparams, **common)
+        if args.schedule == "authors" and "policy_kwargs" in changes:  # keep the config's Xavier init beside the change
+            hyperparams["policy_kwargs"] = {**base.get("policy_kwargs", {}), **changes["policy_kwargs"]}
+        return RunSpec(algo="aacher", schedule=schedule, hyperparams=hyperparams, normalize_kwargs=normalize_kwargs, **common)
+    if setting in SAME_COMPUTE:
+        best = build_spec(BEST, args)
+        if setting.startswith("AACHER"):  # the best setting without its ensemble: one actor, one mean critic
+            if (best.hyperparams["n_actors"], best.hyperparams["n_critics"]) == (1, 1):
+                raise UsageError(f"{setting!r}: the best setting {BEST!r} is one actor and one critic already; run it")
+            hyperparams = {k: v for k, v in best.hyperparams.items() if k not in ("target_reduction", "n_target_critics")}
+            return replace(best, setting=setting, hyperparams={**hyperparams, **A1C1})
+        # rl-zoo3's values, but the best setting's batch, network and gradient steps per env step
+        reference = build_spec(setting.replace("same compute", "rl-zoo"), args)
+        net_arch = best.hyperparams["policy_kwargs"]["net_arch"]
+        hyperparams = {**reference.hyperparams, "batch_size": best.hyperparams["batch_size"]}
+        hyperparams["policy_kwargs"] = {**reference.hyperparams["policy_kwargs"], "net_arch": net_arch}
+        return replace(reference, setting=setting, schedule=best.schedule, hyperparams=hyperparams)
     schedule["n_batches"] = STEPS_PER_CYCLE
     if setting == "DDPG+HER (rl-zoo)":
         return RunSpec(algo="ddpg", schedule=schedule, hyperparams=RL_ZOO_FETCH, action_noise=0.1, normalize=False, **common)
@@ -133,9 +162,10 @@ def steps_to_threshold(record: dict) -> int | None:
 
 def render(records: list[dict], floor: dict, page: Path, command: str, max_steps: int, final_episodes: int) -> None:
     """Write the table (median, per-seed steps) and the learning-curve plot of every finished setting."""
-    groups = latest_groups(records, "setting")
+    records = [{**r, "schedule": schedule_label(r)} for r in records]
+    groups = latest_groups(records, "setting", "schedule")
     rows = []
-    for (setting,), runs in sorted(groups.items(), key=lambda item: SETTINGS.index(item[0][0])):
+    for (setting, targets), runs in sorted(groups.items(), key=lambda item: (SETTINGS.index(item[0][0]), item[0][1])):
         steps = [steps_to_threshold(r) for r in runs]
         # A run that never reached 0.85 counts as more than its budget: the median is then a lower bound.
         median = float(np.median([s if s is not None else np.inf for s in steps]))
@@ -152,13 +182,13 @@ def render(records: list[dict], floor: dict, page: Path, command: str, max_steps
         best = ", ".join(f"{max(r['metrics']['success']):.2f}" for r in runs)
         # A resumed run's record times its last process only; its curves count on from the checkpointed epochs.
         hours = np.mean([max(r["wall_time"], r["metrics"]["wall_time"][-1]) for r in runs]) / 3600.0
-        rows.append([setting, len(runs), median_text, per_seed, best, final_text, f"{hours:.2f}"])
-    headers = ["setting", "seeds", "median env steps to 0.85", "per seed", "best test success"]
+        rows.append([setting, targets, len(runs), median_text, per_seed, best, final_text, f"{hours:.2f}"])
+    headers = ["setting", "targets", "seeds", "median env steps to 0.85", "per seed", "best test success"]
     headers += [f"final success ({final_episodes} ep.)", "hours per run"]
     table = markdown_table(headers, rows)
     image = page.parent / "img" / "beyond_fetchpush.png"
     plot_curves(
-        {setting: runs for (setting,), runs in groups.items()},
+        {f"{setting}, {targets}": runs for (setting, targets), runs in groups.items()},
         image,
         title=f"{ENV_ID}: test success against env steps",
         floor=floor.get("success"),
