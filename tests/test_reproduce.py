@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -152,6 +153,8 @@ def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
         assert same.hyperparams["batch_size"] == best.hyperparams["batch_size"] == 2048
         assert same.hyperparams["policy_kwargs"]["net_arch"] == best.hyperparams["policy_kwargs"]["net_arch"]
     assert beyond.build_spec("TQC+HER (same compute)", authors).hyperparams["policy_kwargs"]["n_critics"] == 2
+    aubo = beyond.build_spec(beyond.BEST, authors, "AuboReach-v0")  # the other tasks get FetchPush's values unchanged
+    assert aubo == replace(best, env_id="AuboReach-v0") and aubo.key(0) != best.key(0)
     with pytest.raises(UsageError, match="one actor and one critic already"):
         beyond.build_spec("AACHER A1C1 (same compute)", authors)  # while the best is A1C1, it is its own reference
     assert beyond.steps_to_threshold({"metrics": {"epochs_to_target": 2, "env_steps": [2000, 4000, 6000]}}) == 4000
@@ -176,6 +179,29 @@ def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
     assert main_guard(beyond.main, ["--settings", "SAC", "--out", str(tmp_path)]) == 2
 
 
+def test_the_beyond_page_has_a_section_per_env_with_its_own_floor_and_plot(tmp_path: Path) -> None:
+    from benchmarks.reproduce import beyond_fetchpush as beyond
+
+    def record(env: str, seed: int, curve: list[float], reached: int | None) -> dict:
+        final = {"episodes": 100, "success": curve[-1], "floor_success": 0.01}
+        metrics = {"env_steps": [2000, 4000], "success": curve, "epochs_to_target": reached, "wall_time": [60.0, 120.0]}
+        return {"key": f"{beyond.BEST}|{env}|cfg|{seed}", "status": "ok", "setting": beyond.BEST, "env": env, "seed": seed,
+                "spec": {"hyperparams": {}}, "wall_time": 130.0, "metrics": {**metrics, "final": final}}  # fmt: skip
+
+    records = [record("AuboReach-v0", s, [0.5, 0.9], 2) for s in range(3)] + [record("FetchPush-v4", 0, [0.1, 0.2], None)]
+    floors = {"FetchPush-v4": {"success": 0.05, "episodes": 100}, "AuboReach-v0": {"success": 0.0, "episodes": 40}}
+    page = tmp_path / "beyond_fetchpush.md"
+    beyond.render(records, floors, page, "cmd", 4000, 100)
+    text = page.read_text()
+    push, aubo = text.index("### FetchPush-v4"), text.index("### AuboReach-v0")
+    assert push < aubo and "### FetchPickAndPlace-v4" not in text  # the page's order, only envs that ran
+    assert "| AACHER A1C1 GA B2048 UTD0.4 | per-step | 1 | > 4,000 | not reached |" in text[push:aubo]
+    assert "| AACHER A1C1 GA B2048 UTD0.4 | per-step | 3 | 4,000 | 4,000, 4,000, 4,000 | 0.90, 0.90, 0.90 |" in text[aubo:]
+    assert "success 0.00 over the first 40 episodes" in text[aubo:]
+    assert (tmp_path / "img" / "beyond_fetchpush.png").exists()
+    assert (tmp_path / "img" / "beyond_fetchpush_AuboReach-v0.png").exists()
+
+
 def test_the_tuned_fetchpush_config_is_the_beyond_page_candidate_it_cites() -> None:
     """zoo_configs/aacher_tuned.yml's FetchPush-v4 trains what the results page measured, schedule included."""
     from benchmarks.reproduce import beyond_fetchpush as beyond
@@ -184,10 +210,10 @@ def test_the_tuned_fetchpush_config_is_the_beyond_page_candidate_it_cites() -> N
     args = argparse.Namespace(epoch_steps=2000, max_steps=100_000, test_episodes=50, final_episodes=100, schedule="per-step")
     candidate = "AACHER A1C1 GA B2048 UTD0.4"
     measured = beyond.build_spec(candidate, args)
-    assert zoo_hyperparams("aacher_tuned.yml", beyond.ENV_ID) == measured.hyperparams
-    assert zoo_gradient_steps("aacher_tuned.yml", beyond.ENV_ID) == measured.schedule["n_batches"]
+    assert zoo_hyperparams("aacher_tuned.yml", beyond.DEFAULT_ENV) == measured.hyperparams
+    assert zoo_gradient_steps("aacher_tuned.yml", beyond.DEFAULT_ENV) == measured.schedule["n_batches"]
     tuned = (ZOO_CONFIGS / "aacher_tuned.yml").read_text()
-    assert yaml.safe_load(tuned)[beyond.ENV_ID]["train_freq"] == [beyond.STEPS_PER_CYCLE, "step"]
+    assert yaml.safe_load(tuned)[beyond.DEFAULT_ENV]["train_freq"] == [beyond.STEPS_PER_CYCLE, "step"]
     assert f'"{candidate}"' in tuned  # the comment cites the page's row it comes from
 
 

@@ -18,6 +18,9 @@ episodes; a run stops at its first test with success >= 0.85 (that test's env-st
 - ``... (same compute)``: the same at the compute of ``BEST`` (its batch, network and gradient steps per env step;
   rl-zoo3's values for the rest), and AACHER ``BEST`` with one actor and one critic
 
+``--envs`` (default FetchPush-v4) may add FetchPickAndPlace-v4 and AuboReach-v0: every setting runs there with
+FetchPush-v4's hyperparameters unchanged, to check they are not tuned to one task; the page has a section per env.
+
 rl-zoo3 updates after every env step (``train_freq 1``); here every setting collects 2 episodes (100 steps) and then
 takes ``UTD x 100`` gradient steps, the same number. Results go to ``<out>/beyond_fetchpush.jsonl`` (a rerun skips
 the finished runs, and resumes a killed one from its checkpoint), the page to ``<out>/beyond_fetchpush.md`` (and with
@@ -58,7 +61,9 @@ from sb3_aacher.experiment import RunSpec
 #: ``--smoke``: the flags it overrides
 SMOKE = {"seeds": "0", "max_steps": 2000, "epoch_steps": 2000, "test_episodes": 5, "final_episodes": 5, "floor_episodes": 5}
 
-ENV_ID = "FetchPush-v4"
+DEFAULT_ENV = "FetchPush-v4"
+#: the task the settings were chosen on, then the two that check they were not tuned to it (same settings, unchanged)
+ENVS = (DEFAULT_ENV, "FetchPickAndPlace-v4", "AuboReach-v0")
 THRESHOLD = 0.85
 STEPS_PER_CYCLE = 100  # 2 episodes of 50 steps, one env
 
@@ -115,8 +120,11 @@ SAME_COMPUTE = ("AACHER A1C1 (same compute)", "DDPG+HER (same compute)", "TQC+HE
 SETTINGS = (*CANDIDATES, *REFERENCES, *SAME_COMPUTE)
 
 
-def build_spec(setting: str, args: argparse.Namespace) -> RunSpec:
-    """The :class:`RunSpec` of ``setting``: tested every ``--epoch-steps``, stopped at 0.85 or ``--max-steps``."""
+def build_spec(setting: str, args: argparse.Namespace, env_id: str = DEFAULT_ENV) -> RunSpec:
+    """The :class:`RunSpec` of ``setting`` on ``env_id``: tested every ``--epoch-steps``, stopped at 0.85 or
+    ``--max-steps``. Every env gets FetchPush-v4's hyperparameters unchanged, so that none is tuned to its task."""
+    if env_id != DEFAULT_ENV:
+        return replace(build_spec(setting, args), env_id=env_id)
     cycles = args.epoch_steps // STEPS_PER_CYCLE
     schedule = {
         "n_epochs": args.max_steps // args.epoch_steps,
@@ -124,11 +132,11 @@ def build_spec(setting: str, args: argparse.Namespace) -> RunSpec:
         "episodes_per_cycle": 2,
         "n_test_episodes": args.test_episodes,
     }
-    common = {"setting": setting, "env_id": ENV_ID, "threshold": THRESHOLD, "final_test_episodes": args.final_episodes}
+    common = {"setting": setting, "env_id": DEFAULT_ENV, "threshold": THRESHOLD, "final_test_episodes": args.final_episodes}
     if setting in CANDIDATES:
         config_file, changes, utd = CANDIDATES[setting]
         schedule["n_batches"] = round(utd * STEPS_PER_CYCLE)
-        base, normalize_kwargs = zoo_model_and_normalize(config_file, ENV_ID, args.schedule, schedule["n_batches"])
+        base, normalize_kwargs = zoo_model_and_normalize(config_file, DEFAULT_ENV, args.schedule, schedule["n_batches"])
         hyperparams = {**base, **changes}
         if args.schedule == "authors" and "policy_kwargs" in changes:  # keep the config's Xavier init beside the change
             hyperparams["policy_kwargs"] = {**base.get("policy_kwargs", {}), **changes["policy_kwargs"]}
@@ -160,60 +168,63 @@ def steps_to_threshold(record: dict) -> int | None:
     return None if epoch is None else int(metrics["env_steps"][epoch - 1])
 
 
-def render(records: list[dict], floor: dict, page: Path, command: str, max_steps: int, final_episodes: int) -> None:
-    """Write the table (median, per-seed steps) and the learning-curve plot of every finished setting."""
+def render(records: list[dict], env_floors: dict, page: Path, command: str, max_steps: int, final_episodes: int) -> None:
+    """Write, per env, the table (median, per-seed steps) and the learning-curve plot of every finished setting."""
     records = [{**r, "schedule": schedule_label(r)} for r in records]
-    groups = latest_groups(records, "setting", "schedule")
-    rows = []
-    for (setting, targets), runs in sorted(groups.items(), key=lambda item: (SETTINGS.index(item[0][0]), item[0][1])):
-        steps = [steps_to_threshold(r) for r in runs]
-        # A run that never reached 0.85 counts as more than its budget: the median is then a lower bound.
-        median = float(np.median([s if s is not None else np.inf for s in steps]))
-        median_text = f"{median:,.0f}" if np.isfinite(median) else f"> {max_steps:,}"
-        finals = [r["metrics"].get("final", {}) for r in runs]
-        # where a run measured it, the do-nothing success on its own final test episodes follows in brackets
-        final_text = ", ".join(
-            f"{f['success']:.2f}" + (f" (floor {f['floor_success']:.2f})" if "floor_success" in f else "")
-            for f in finals
-            if "success" in f
+    groups = latest_groups(records, "env", "setting", "schedule")
+    parts = [f"Machine: {machine_line()}.", "", f"Command: `{command}`"]
+    for env_id in ENVS:
+        env_groups = {(setting, targets): runs for (env, setting, targets), runs in groups.items() if env == env_id}
+        if not env_groups:
+            continue
+        rows = []
+        for (setting, targets), runs in sorted(env_groups.items(), key=lambda item: (SETTINGS.index(item[0][0]), item[0][1])):
+            steps = [steps_to_threshold(r) for r in runs]
+            # A run that never reached 0.85 counts as more than its budget: the median is then a lower bound.
+            median = float(np.median([s if s is not None else np.inf for s in steps]))
+            median_text = f"{median:,.0f}" if np.isfinite(median) else f"> {max_steps:,}"
+            finals = [r["metrics"].get("final", {}) for r in runs]
+            # where a run measured it, the do-nothing success on its own final test episodes follows in brackets
+            final_text = ", ".join(
+                f"{f['success']:.2f}" + (f" (floor {f['floor_success']:.2f})" if "floor_success" in f else "")
+                for f in finals
+                if "success" in f
+            )
+            final_text = final_text or "-"
+            per_seed = ", ".join(f"{s:,}" if s is not None else "not reached" for s in steps)
+            best = ", ".join(f"{max(r['metrics']['success']):.2f}" for r in runs)
+            # A resumed run's record times its last process only; its curves count on from the checkpointed epochs.
+            hours = np.mean([max(r["wall_time"], r["metrics"]["wall_time"][-1]) for r in runs]) / 3600.0
+            rows.append([setting, targets, len(runs), median_text, per_seed, best, final_text, f"{hours:.2f}"])
+        headers = ["setting", "targets", "seeds", "median env steps to 0.85", "per seed", "best test success"]
+        headers += [f"final success ({final_episodes} ep.)", "hours per run"]
+        # FetchPush keeps the plot's first name, which the hand-written text links
+        suffix = "" if env_id == DEFAULT_ENV else f"_{env_id}"
+        image = page.parent / "img" / f"beyond_fetchpush{suffix}.png"
+        floor = env_floors.get(env_id, {})
+        plot_curves(
+            {f"{setting}, {targets}": runs for (setting, targets), runs in env_groups.items()},
+            image,
+            title=f"{env_id}: test success against env steps",
+            floor=floor.get("success"),
+            hold_note=True,
         )
-        final_text = final_text or "-"
-        per_seed = ", ".join(f"{s:,}" if s is not None else "not reached" for s in steps)
-        best = ", ".join(f"{max(r['metrics']['success']):.2f}" for r in runs)
-        # A resumed run's record times its last process only; its curves count on from the checkpointed epochs.
-        hours = np.mean([max(r["wall_time"], r["metrics"]["wall_time"][-1]) for r in runs]) / 3600.0
-        rows.append([setting, targets, len(runs), median_text, per_seed, best, final_text, f"{hours:.2f}"])
-    headers = ["setting", "targets", "seeds", "median env steps to 0.85", "per seed", "best test success"]
-    headers += [f"final success ({final_episodes} ep.)", "hours per run"]
-    table = markdown_table(headers, rows)
-    image = page.parent / "img" / "beyond_fetchpush.png"
-    plot_curves(
-        {f"{setting}, {targets}": runs for (setting, targets), runs in groups.items()},
-        image,
-        title=f"{ENV_ID}: test success against env steps",
-        floor=floor.get("success"),
-        hold_note=True,
-    )
-    generated = "\n".join(
-        [
-            f"Machine: {machine_line()}.",
+        parts += ["", f"### {env_id}", ""]
+        parts += [
+            f"Do-nothing floor on {env_id}: success {floor.get('success', float('nan')):.2f} over the first "
+            f"{floor.get('episodes', 0)} episodes of seed 0's test env.",
             "",
-            f"Command: `{command}`",
+            markdown_table(headers, rows),
             "",
-            f"Do-nothing floor on {ENV_ID}: success {floor.get('success', float('nan')):.2f} over the first 100 episodes of "
-            "seed 0's test env.",
-            "",
-            table,
-            "",
-            f"![learning curves](img/{image.name})",
+            f"![learning curves on {env_id}](img/{image.name})",
         ]
-    )
+    generated = "\n".join(parts)
     write_page(page, "Beyond the paper: FetchPush-v4 in at most 100k env steps", generated)
 
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
-    add_common_arguments(parser, default_envs=ENV_ID, default_epochs=1)
+    add_common_arguments(parser, default_envs=DEFAULT_ENV, default_epochs=1)
     parser.add_argument("--settings", default=SETTINGS[0], help=f"comma-separated, of {', '.join(SETTINGS)}")
     parser.add_argument("--max-steps", type=int, default=100_000, help="env steps per run at most (default 100000)")
     parser.add_argument("--epoch-steps", type=int, default=2_000, help="env steps between tests (default 2000)")
@@ -225,8 +236,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
     if not settings or set(settings) - set(SETTINGS):
         raise UsageError(f"--settings {args.settings!r}: choose from {', '.join(SETTINGS)}")
-    if args.envs != ENV_ID:
-        raise UsageError(f"--envs {args.envs!r}: this script runs {ENV_ID} only")
+    envs = [e.strip() for e in args.envs.split(",") if e.strip()]
+    if not envs or set(envs) - set(ENVS):
+        raise UsageError(f"--envs {args.envs!r}: choose from {', '.join(ENVS)}")
     check_positive(max_steps=args.max_steps, epoch_steps=args.epoch_steps, test_episodes=args.test_episodes)
     check_positive(final_episodes=args.final_episodes, workers=args.workers, floor_episodes=args.floor_episodes)
     if args.epoch_steps % STEPS_PER_CYCLE or args.max_steps % args.epoch_steps:
@@ -237,7 +249,7 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     results = out / "beyond_fetchpush.jsonl"
     if not args.report_only:
-        specs = [build_spec(s, args) for s in settings]
+        specs = [build_spec(s, args, env_id) for env_id in envs for s in settings]
         run_all(
             specs,
             seeds,
@@ -249,10 +261,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         )
     command = command_line("beyond_fetchpush", argv)
     records = load_records(results)
-    if pages:
-        floor = floors([ENV_ID], out / "floors.json", args.floor_episodes)[ENV_ID]
+    measured = sorted({r["env"] for r in records if r["status"] == "ok"} | set(envs))
+    env_floors = floors(measured, out / "floors.json", args.floor_episodes) if pages else {}
     for page in pages:
-        render(records, floor, page, command, args.max_steps, args.final_episodes)
+        render(records, env_floors, page, command, args.max_steps, args.final_episodes)
 
 
 if __name__ == "__main__":
