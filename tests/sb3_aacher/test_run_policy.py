@@ -135,20 +135,39 @@ def test_the_runner_asks_before_moving_and_a_no_moves_nothing(goal_policy, sim_n
 
 
 @needs_ros
-def test_ctrl_c_sends_a_stop_and_closes_the_connection(goal_policy, sim_node, capsys):
-    listener = Listener(sim_node.command_topic)
+def test_ctrl_c_sends_a_stop_and_closes_the_connection(goal_policy, sim_node, capsys, monkeypatch):
+    from aubo_envs.ros.backend import RosJointBackend
+
+    stepping = threading.Event()
+    command = RosJointBackend.command
+
+    def counted_command(self, targets):
+        stepping.set()
+        return command(self, targets)
+
+    monkeypatch.setattr(RosJointBackend, "command", counted_command)
+    heard: dict[str, Listener] = {}
 
     def interrupt_mid_episode() -> None:
+        # Listen once the runner publishes, and interrupt only once this listener hears it, so that it hears the
+        # stop too (on a loaded machine a listener made earlier could connect after the run had ended).
+        stepping.wait(60.0)
+        listener = heard["listener"] = Listener(sim_node.command_topic)
         deadline = time.monotonic() + 60.0
-        while len(listener.messages) < 6 and time.monotonic() < deadline:  # a reset and steps: the arm is on its way
+        while len(listener.messages) < 3 and time.monotonic() < deadline:  # the arm is on its way
             time.sleep(0.01)
         os.kill(os.getpid(), signal.SIGINT)
 
-    threading.Thread(target=interrupt_mid_episode, daemon=True).start()
+    interrupter = threading.Thread(target=interrupt_mid_episode, daemon=True)
+    interrupter.start()
     argv = ["--model", str(goal_policy), *ros_args(sim_node), "--yes", "--speed-scale", "0.5", "--episodes", "3"]
     assert run(argv) == 130
     assert own_lines(capsys.readouterr().err)[-1] == "interrupted: stop command sent, connection closed"
-    time.sleep(0.3)
+    interrupter.join(5.0)
+    listener = heard["listener"]
+    deadline = time.monotonic() + 5.0
+    while listener.messages[-1].points != [] and time.monotonic() < deadline:
+        time.sleep(0.01)
     assert listener.messages[-1].points == []  # the stop: an empty trajectory
     publishers = dict(load_ros().rosgraph.Master("/test").getSystemState()[0])
     assert publishers.get(sim_node.command_topic, []) == []  # the runner left the command topic
