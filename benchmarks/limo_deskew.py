@@ -1,8 +1,9 @@
 """
-limo_py with and without lidar deskewing (``depth.deskew``) and exposure normalisation (``tracking.normalise_images``)
-against KISS-ICP on the hard synthetic presets, per sequence and per kind of sequence (urban, street, highway), never
-one mean across kinds. Writes ``docs/results/limo_deskew.md`` (after every sequence, so that a cut-short run leaves
-what it measured).
+limo_py with its defaults, without the bundle adjustment's motion prior (``ba.motion_prior_weight=0``: the defaults
+before it), and without lidar deskewing (``depth.deskew``) or with another exposure normalisation
+(``tracking.normalise_images``), against KISS-ICP on the hard synthetic presets, per sequence and per kind of sequence
+(urban, street, highway), never one mean across kinds. Writes ``docs/results/limo_deskew.md`` (after every sequence,
+so that a cut-short run leaves what it measured).
 
     python benchmarks/limo_deskew.py --data /tmp/limo_deskew                          # the documented run
     python benchmarks/limo_deskew.py --data /tmp/limo_deskew --frames 40 --seeds 0    # a quick look
@@ -36,10 +37,11 @@ HARD_PRESETS = ("00h", "05h", "04h", "01h")
 WORLD_SEED = 1
 #: limo_py's variants: the parameters each changes from the default LimoConfig.
 VARIANTS: dict[str, dict[str, object]] = {
-    "limo_py, no deskew, raw images (before)": {"depth.deskew": False, "tracking.normalise_images": "none"},
-    "limo_py, deskew, raw images": {"depth.deskew": True, "tracking.normalise_images": "none"},
-    "limo_py, deskew, gain normalisation": {"depth.deskew": True, "tracking.normalise_images": "gain"},
-    "limo_py, deskew, CLAHE": {"depth.deskew": True, "tracking.normalise_images": "clahe"},
+    "limo_py, defaults": {},
+    "limo_py, no motion prior (before)": {"ba.motion_prior_weight": 0.0},
+    "limo_py, no deskew": {"depth.deskew": False},
+    "limo_py, raw images": {"tracking.normalise_images": "none"},
+    "limo_py, CLAHE": {"tracking.normalise_images": "clahe"},
 }
 
 
@@ -131,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
             f"Command: `{command}` ({minutes:.0f} min so far, rendering {', '.join(rendered) or 'nothing'} included). "
             f"Sequences: {args.frames} frames, world seed {WORLD_SEED}, scale {args.scale} ({rig.image_size[0]}x"
             f"{rig.image_size[1]}, 2x2 supersampled), lidar 64 x {rig.azimuth_samples}. limo_py: mean over the pipeline "
-            f"seeds {', '.join(map(str, args.seeds))}, default LimoConfig except the two options named; KISS-ICP "
+            f"seeds {', '.join(map(str, args.seeds))}, default LimoConfig except the option named; KISS-ICP "
             "is deterministic. Segments: the devkit lengths (100..800 m) that fit each path.",
             "",
             "## Per kind of sequence (means over the sequences of one kind; never across kinds)",
@@ -142,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
             "",
             *table,
         ]
-        write_page(Path(args.results), "limo_py: lidar deskewing and exposure normalisation", "\n".join(lines))
+        write_page(Path(args.results), "limo_py: motion prior, lidar deskewing and exposure normalisation", "\n".join(lines))
     print(f"-> {args.results}")
     return 0
 

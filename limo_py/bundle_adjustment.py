@@ -64,10 +64,18 @@ class _Normal:
 
 
 class _Problem:
-    """The residuals of eq. 2.7 over a parameter vector [free poses (6 each), landmarks (3 each)]."""
+    """The residuals of eq. 2.7 over a parameter vector [free poses (6 each), landmarks (3 each)], with the motion prior
+    on the translation length between consecutive keyframes when ``motion_priors`` are given."""
 
     def __init__(
-        self, poses_cw: np.ndarray, landmarks: LandmarkSet, camera_matrix: np.ndarray, config: LimoConfig, keep: np.ndarray
+        self,
+        poses_cw: np.ndarray,
+        landmarks: LandmarkSet,
+        camera_matrix: np.ndarray,
+        config: LimoConfig,
+        keep: np.ndarray,
+        motion_priors: np.ndarray | None = None,
+        motion_prior_sigmas: np.ndarray | None = None,
     ):
         self.k = camera_matrix
         self.fixed = poses_cw[0]
@@ -88,14 +96,30 @@ class _Problem:
         n_obs, n_depth = len(self.kf), int(self.has_depth.sum())
         # Scale term between the last two poses, with s its value before optimisation (eq. 2.6).
         self.scale_target = float(np.linalg.norm(_relative_translation(poses_cw[-2], poses_cw[-1])))
+        # Motion prior: each keyframe pair's translation length against the frame-to-frame chain's, in the chain's
+        # standard deviations (floored at a fraction of the length).
+        use_prior = motion_priors is not None and config.ba.motion_prior_weight > 0
+        priors = motion_priors if use_prior and motion_priors is not None else np.zeros((0, 4, 4))
+        self.prior_lengths = np.linalg.norm(priors[:, :3, 3], axis=1)
+        floor = config.ba.motion_prior_min_sigma * np.maximum(self.prior_lengths, 0.1)
+        sigmas = np.zeros(len(priors)) if motion_prior_sigmas is None else np.asarray(motion_prior_sigmas, dtype=float)
+        self.prior_sigma = np.maximum(sigmas[: len(priors)], floor)
+        n_prior = len(self.prior_sigma)
+        self.n_rows = 2 * n_obs + n_depth
         self.scales = np.concatenate(
-            [np.full(2 * n_obs, config.ba.reprojection_cauchy_px), np.full(n_depth, config.ba.depth_cauchy_m), [1e6]]
+            [
+                np.full(2 * n_obs, config.ba.reprojection_cauchy_px),
+                np.full(n_depth, config.ba.depth_cauchy_m),
+                [1e6],
+                np.full(n_prior, config.ba.motion_prior_cauchy),
+            ]
         )
         self.weights = np.concatenate(
             [
                 np.repeat(config.ba.reprojection_weight * weights, 2),
                 config.ba.depth_weight * weights[self.has_depth],
                 [config.ba.scale_weight],
+                np.full(n_prior, config.ba.motion_prior_weight),
             ]
         )
         self.loss = cauchy_loss(self.scales, self.weights)
@@ -137,7 +161,34 @@ class _Problem:
         reprojection = (projected - self.uv).ravel()
         depth = self.depth - np.einsum("ni,ni->n", self.depth_normal, camera[self.has_depth])
         scale = np.linalg.norm(_relative_translation(poses[-2], poses[-1])) - self.scale_target
-        return np.concatenate([reprojection, depth, [scale]])
+        return np.concatenate([reprojection, depth, [scale], self._prior_residuals(x[: 6 * self.n_free])])
+
+    def _prior_residuals(self, pose_params: np.ndarray) -> np.ndarray:
+        """
+        :param pose_params: (6 free poses,) or a batch (B, 6 free poses) of the free poses' parameters
+        :return: (K - 1,) or (B, K - 1): each consecutive pair's translation length minus its prior's, in standard
+            deviations; empty without priors
+        """
+        batch = np.atleast_2d(pose_params)
+        residuals = np.zeros((len(batch), 0))
+        if len(self.prior_lengths):
+            vectors = batch.reshape(len(batch), self.n_free, 6)
+            rotations = rotation_matrices(vectors[:, :, :3].reshape(-1, 3)).reshape(len(batch), self.n_free, 3, 3)
+            # Camera centres -R^T t; the first pose is fixed. A pair's translation length is its centres' distance.
+            centres = np.empty((len(batch), self.n_free + 1, 3))
+            centres[:, 0] = -self.fixed[:3, :3].T @ self.fixed[:3, 3]
+            centres[:, 1:] = -np.einsum("bkji,bkj->bki", rotations, vectors[:, :, 3:])
+            lengths = np.linalg.norm(np.diff(centres, axis=1), axis=2)
+            residuals = (lengths - self.prior_lengths) / self.prior_sigma
+        return residuals[0] if pose_params.ndim == 1 else residuals
+
+    def prior_jacobian(self, x: np.ndarray) -> np.ndarray:
+        """:return: (6 (K - 1), 6 free poses) the motion prior's derivatives by the free poses (central differences,
+        one batch)"""
+        segment = x[: 6 * self.n_free]
+        steps = np.eye(len(segment)) * 1e-6
+        both = self._prior_residuals(np.concatenate([segment + steps, segment - steps]))
+        return (both[: len(segment)] - both[len(segment) :]).T / 2e-6
 
     def _scale_residuals(self, segments: np.ndarray) -> np.ndarray:
         """Scale residuals for a batch of parameter vectors of the last one or two free poses, (B, 6 or 12)."""
@@ -191,17 +242,25 @@ class _Problem:
     def jacobian(self, x: np.ndarray) -> csr_matrix:
         """:return: the analytic Jacobian as a sparse matrix (for scipy's least_squares)"""
         pose_block, landmark_block, scale_gradient, first_col = self.blocks(x)
+        prior = self.prior_jacobian(x)
         row_pose, row_landmark = self._row_kf - 1, self._row_lm
         rows_n = len(row_pose)
         free = row_pose >= 0
-        rows = [np.repeat(np.nonzero(free)[0], 6), np.repeat(np.arange(rows_n), 3), np.full(len(scale_gradient), rows_n)]
+        prior_rows, prior_cols = np.nonzero(np.ones_like(prior, dtype=bool))
+        rows = [
+            np.repeat(np.nonzero(free)[0], 6),
+            np.repeat(np.arange(rows_n), 3),
+            np.full(len(scale_gradient), rows_n),
+            rows_n + 1 + prior_rows,
+        ]
         cols = [
             (6 * row_pose[free, None] + np.arange(6)).ravel(),
             (6 * self.n_free + 3 * row_landmark[:, None] + np.arange(3)).ravel(),
             first_col + np.arange(len(scale_gradient)),
+            prior_cols,
         ]
-        values = [pose_block[free].ravel(), landmark_block.ravel(), scale_gradient]
-        shape = (rows_n + 1, 6 * self.n_free + 3 * self.n_landmarks)
+        values = [pose_block[free].ravel(), landmark_block.ravel(), scale_gradient, prior.ravel()]
+        shape = (rows_n + 1 + len(prior), 6 * self.n_free + 3 * self.n_landmarks)
         return csr_matrix((np.concatenate(values), (np.concatenate(rows), np.concatenate(cols))), shape=shape)
 
     def robust_cost(self, x: np.ndarray) -> float:
@@ -223,8 +282,8 @@ class _Problem:
         pose_rows, landmark_rows, scale_gradient, first_col = self.blocks(x)
         # IRLS weights rho'(r^2) of the Cauchy losses: the normal equations of the robust problem.
         irls = self.loss(residuals**2)[1]
-        n_lm, n_pose = self.n_landmarks, 6 * self.n_free
-        w, wr = irls[:-1], irls[:-1] * residuals[:-1]
+        n_lm, n_pose, n_rows = self.n_landmarks, 6 * self.n_free, self.n_rows
+        w, wr = irls[:n_rows], irls[:n_rows] * residuals[:n_rows]
         weighted_pose = pose_rows * w[:, None]
         h_pp = np.zeros((n_pose, n_pose))
         g_p = np.zeros(n_pose)
@@ -243,10 +302,14 @@ class _Problem:
         free = self._free_rows
         products = (weighted_pose[free, :, None] * landmark_rows[free, None, :]).reshape(-1, 18)
         e = _segment_sums(self._coupling_slot, products, n_lm * self.n_free).reshape(n_lm, self.n_free, 6, 3)
-        w_scale, r_scale = irls[-1], residuals[-1]
+        w_scale, r_scale = irls[n_rows], residuals[n_rows]
         cols = slice(first_col, n_pose)
         h_pp[cols, cols] += w_scale * np.outer(scale_gradient, scale_gradient)
         g_p[cols] += w_scale * scale_gradient * r_scale
+        prior = self.prior_jacobian(x)
+        w_prior, r_prior = irls[n_rows + 1 :], residuals[n_rows + 1 :]
+        h_pp += prior.T @ (w_prior[:, None] * prior)
+        g_p += prior.T @ (w_prior * r_prior)
         return _Normal(h_pp=h_pp, h_ll=h_ll, e=e.reshape(n_lm, n_pose, 3), g_p=g_p, g_l=g_l)
 
     @staticmethod
@@ -353,7 +416,14 @@ def reprojection_errors(
     return np.where(camera[:, 2] > 1e-2, error, np.inf)
 
 
-def bundle_adjust(poses_cw: np.ndarray, landmarks: LandmarkSet, camera_matrix: np.ndarray, config: LimoConfig) -> BundleResult:
+def bundle_adjust(
+    poses_cw: np.ndarray,
+    landmarks: LandmarkSet,
+    camera_matrix: np.ndarray,
+    config: LimoConfig,
+    motion_priors: np.ndarray | None = None,
+    motion_prior_sigmas: np.ndarray | None = None,
+) -> BundleResult:
     """
     Optimise keyframe poses (all but the first) and landmark positions, reject the observations whose
     reprojection error lies above the ``outlier_rejection_quantile`` quantile, and re-solve.
@@ -362,12 +432,20 @@ def bundle_adjust(poses_cw: np.ndarray, landmarks: LandmarkSet, camera_matrix: n
     :param landmarks: landmarks and observations from :func:`limo_py.landmarks.select_landmarks`
     :param camera_matrix: 3x3 intrinsics
     :param config: costs, losses, weights, quantile and iteration limits
+    :param motion_priors: (K - 1, 4, 4) each keyframe's frame-to-frame pose relative to the previous one (camera k+1 in
+        camera k), whose translation length is the motion prior of ``ba.motion_prior_weight``; None leaves it out
+    :param motion_prior_sigmas: (K - 1,) standard deviations of those lengths (m), floored at
+        ``ba.motion_prior_min_sigma`` times the length; None: the floor alone
     :return: the optimised window
     """
     if len(poses_cw) < 2:
         raise ValueError(f"the window has {len(poses_cw)} keyframe(s); bundle adjustment needs at least 2")
     all_obs = np.ones(len(landmarks.obs_keyframe), dtype=bool)
-    problem = _Problem(poses_cw, landmarks, camera_matrix, config, all_obs)
+    if motion_priors is not None and len(motion_priors) != len(poses_cw) - 1:
+        raise ValueError(f"{len(motion_priors)} motion priors for {len(poses_cw)} keyframes; give one per consecutive pair")
+    if motion_prior_sigmas is not None and (motion_priors is None or len(motion_prior_sigmas) != len(motion_priors)):
+        raise ValueError("motion_prior_sigmas needs one standard deviation per motion prior")
+    problem = _Problem(poses_cw, landmarks, camera_matrix, config, all_obs, motion_priors, motion_prior_sigmas)
     x0 = problem.pack(poses_cw, landmarks.positions)
     cost_before = problem.robust_cost(x0)
     first_x, first_cost = problem.solve(x0, config.ba.max_iterations, config.ba.solver)
@@ -389,7 +467,7 @@ def bundle_adjust(poses_cw: np.ndarray, landmarks: LandmarkSet, camera_matrix: n
             cost_before=cost_before,
             cost_after=first_cost,
         )
-    second_problem = _Problem(poses_cw, landmarks, camera_matrix, config, inliers)
+    second_problem = _Problem(poses_cw, landmarks, camera_matrix, config, inliers, motion_priors, motion_prior_sigmas)
     second_x, second_cost = second_problem.solve(first_x, config.ba.max_iterations, config.ba.solver)
     poses, positions = second_problem.unpack(second_x)
     return BundleResult(

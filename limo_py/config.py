@@ -339,6 +339,14 @@ class BundleAdjustmentConfig(_Group):
         False compares the landmark's camera z with the depth at the tracked pixel (eq. 2.5)
     :param max_iterations: iterations of each of the two solves (function evaluations for the scipy solver)
     :param solver: ``schur`` (Schur-complement Levenberg-Marquardt) or ``scipy`` (least_squares, trf + lsmr)
+    :param motion_prior_weight: weight of a cost on each keyframe pair's translation length (the window's, not only
+        the newest pair's as in eq. 2.6): its difference from the length of the frame-to-frame motions' chain between
+        the two keyframes, in standard deviations of that length (each frame's from the Gauss-Newton covariance of its
+        PnP-epipolar solution, variances added up), Cauchy-robustified at ``motion_prior_cauchy`` of them. Multi-frame
+        tracks shortened the window's older pairs on the hard synthetic presets, while the frame-to-frame lengths were
+        unbiased (docs/limo.md). 0 leaves it out
+    :param motion_prior_cauchy: Cauchy scale of that cost, in standard deviations
+    :param motion_prior_min_sigma: floor of the standard deviation, as a fraction of the pair's length
     """
 
     group: ClassVar[str] = "ba"
@@ -354,6 +362,9 @@ class BundleAdjustmentConfig(_Group):
     depth_to_plane: bool = _p(True)
     max_iterations: int = _p(15, ge=1)
     solver: str = _p("schur", choices=("schur", "scipy"))
+    motion_prior_weight: float = _p(1.0, ge=0.0)
+    motion_prior_cauchy: float = _p(3.0, gt=0.0)
+    motion_prior_min_sigma: float = _p(0.002, gt=0.0)
 
 
 #: The groups of :class:`LimoConfig`, by attribute name.

@@ -145,11 +145,15 @@ class MotionEstimate:
     :param motion: 4x4 transform from the previous camera frame to the current one
     :param pnp_inliers: (N,) features with depth whose reprojection error is below 3 Cauchy scales
     :param epipolar_inliers: (M,) features without depth whose epipolar error is below 3 Cauchy scales
+    :param length_sigma_m: standard deviation of the translation's length from the Gauss-Newton covariance of the
+        robust problem at the solution, (J^T J)^-1 scaled by the residuals' robust variance (inf where the problem
+        has fewer residuals than unknowns or a singular J^T J)
     """
 
     motion: np.ndarray
     pnp_inliers: np.ndarray
     epipolar_inliers: np.ndarray
+    length_sigma_m: float = float("inf")
 
 
 def estimate_motion(
@@ -239,7 +243,27 @@ def estimate_motion(
         motion=motion,
         pnp_inliers=reprojection < 3.0 * reprojection_scale_px,
         epipolar_inliers=epipolar < 3.0 * epipolar_scale_px,
+        length_sigma_m=_length_sigma(solution.jac, 2.0 * float(solution.cost), solution.x[3:]),
     )
+
+
+def _length_sigma(jacobian: np.ndarray, robust_sum: float, translation: np.ndarray) -> float:
+    """
+    :param jacobian: (m, 6) the loss-scaled Jacobian at the solution (J^T J approximates the robust cost's Hessian)
+    :param robust_sum: the robust sum of squares at the solution (twice scipy's cost)
+    :param translation: (3,) the solution's translation
+    :return: the standard deviation of the translation's length, from (J^T J)^-1 times robust_sum / (m - 6)
+    """
+    jacobian = np.asarray(jacobian)
+    length = float(np.linalg.norm(translation))
+    if len(jacobian) <= 6 or length < 1e-9:
+        return float("inf")
+    try:
+        covariance = np.linalg.inv(jacobian.T @ jacobian)[3:, 3:] * robust_sum / (len(jacobian) - 6)
+    except np.linalg.LinAlgError:
+        return float("inf")
+    direction = translation / length
+    return float(np.sqrt(max(float(direction @ covariance @ direction), 0.0)))
 
 
 def _robust_pnp_cost(

@@ -16,7 +16,7 @@ from limo_py.ground import fit_ground_plane
 from limo_py.keyframes import Keyframe, KeyframeSelector
 from limo_py.kitti import Calibration, KittiSequence
 from limo_py.landmarks import select_landmarks
-from limo_py.motion import estimate_motion, project
+from limo_py.motion import MotionEstimate, estimate_motion, project
 from limo_py.moving_objects import moving_object_ids, object_map, touching_object
 from limo_py.se3 import pose_matrix, pose_vector
 
@@ -91,6 +91,9 @@ class LimoOdometry:
         self._keyframe_pose: dict[int, np.ndarray] = {}  # frame -> camera-to-world pose of the keyframe
         self._relative: list[tuple[int, np.ndarray]] = []  # per frame: (reference keyframe, pose relative to it)
         self._keyframe_prior: dict[int, np.ndarray] = {}  # keyframe -> frame-to-frame pose relative to the previous one
+        # keyframe -> standard deviation of that pose's translation length (the frames' variances added up)
+        self._keyframe_prior_sigma: dict[int, float] = {}
+        self._length_variance = 0.0  # summed since the last keyframe
         self._landmark_positions: dict[int, np.ndarray] = {}
         self._previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # ids, depths, camera-to-world pose
         self._last_motion = np.eye(4)
@@ -123,7 +126,8 @@ class LimoOdometry:
             pose = np.eye(4)
             moving = objects_seen  # nothing judged yet: every object counts as moving
         else:
-            motion, moving = self._frame_motion(features, touching, frame)
+            motion, moving, length_sigma = self._frame_motion(features, touching, frame)
+            self._length_variance += length_sigma**2
             self._last_motion = motion
             pose = self._previous[2] @ np.linalg.inv(motion)
         after_motion = time.perf_counter()
@@ -162,6 +166,8 @@ class LimoOdometry:
         if self._selector.is_keyframe(time_s, since_keyframe):
             if self._keyframe_pose:
                 self._keyframe_prior[frame] = since_keyframe
+                self._keyframe_prior_sigma[frame] = float(np.sqrt(self._length_variance))
+            self._length_variance = 0.0
             static = ~np.isin(touching, list(moving))  # moving objects' features never become landmarks
             keyframe = Keyframe(
                 frame=frame,
@@ -209,7 +215,7 @@ class LimoOdometry:
         half_width = 1.1 * max(k[0, 2], self.image_size[0] - k[0, 2]) / k[0, 0]
         return (z > 0.0) & (np.abs(x) < half_width * z + 1.0)
 
-    def _frame_motion(self, features: TrackedFeatures, touching: np.ndarray, frame: int) -> tuple[np.ndarray, set[int]]:
+    def _frame_motion(self, features: TrackedFeatures, touching: np.ndarray, frame: int) -> tuple[np.ndarray, set[int], float]:
         """
         The motion from the previous frame: first without the features at object edges, then each object judged by
         its edge features' residuals under that motion, then the motion again with the parked objects' features.
@@ -217,7 +223,7 @@ class LimoOdometry:
         :param features: this frame's features
         :param touching: (N,) the object at each feature's edge (0 for none)
         :param frame: this frame's index (for the error message)
-        :return: the 4x4 motion and the ids of the moving objects
+        :return: the 4x4 motion, the ids of the moving objects and the standard deviation of the motion's translation length
         :raises TrackingLostError: when too few features are tracked or the motion is not finite
         """
         c = self.config
@@ -235,7 +241,8 @@ class LimoOdometry:
         near_object = touching[tracked] > 0
         if (~near_object).sum() < c.tracking.min_tracked_features:
             near_object[:] = False
-        motion = self._motion(points_3d, after, before, has_depth, ~near_object)
+        estimate = self._motion(points_3d, after, before, has_depth, ~near_object)
+        motion = estimate.motion
         residuals = np.full(len(touching), np.nan)
         residuals[np.flatnonzero(tracked)[has_depth]] = np.linalg.norm(
             project(points_3d @ motion[:3, :3].T + motion[:3, 3], self.camera_matrix) - after[has_depth], axis=1
@@ -245,12 +252,12 @@ class LimoOdometry:
         )
         on_moving = np.isin(touching[tracked], list(moving))
         if not np.array_equal(on_moving, near_object):
-            motion = self._motion(points_3d, after, before, has_depth, ~on_moving)
-        return motion, moving
+            estimate = self._motion(points_3d, after, before, has_depth, ~on_moving)
+        return estimate.motion, moving, estimate.length_sigma_m
 
     def _motion(
         self, points_3d: np.ndarray, after: np.ndarray, before: np.ndarray, has_depth: np.ndarray, use: np.ndarray
-    ) -> np.ndarray:
+    ) -> MotionEstimate:
         """The frame-to-frame motion from the tracked features ``use`` selects (``has_depth`` marks those with a
         3-D point in ``points_3d``; ``before`` and ``after`` are all tracked features' pixels)."""
         c = self.config
@@ -268,7 +275,7 @@ class LimoOdometry:
         )
         if not np.all(np.isfinite(estimate.motion)):
             raise TrackingLostError(f"frame {len(self._relative)}: the motion estimate is not finite")
-        return estimate.motion
+        return estimate
 
     def _predict(self) -> np.ndarray | None:
         """Where the previous features should appear under the constant-velocity prior (features without depth
@@ -300,7 +307,9 @@ class LimoOdometry:
         )
         if len(landmarks.ids) < MIN_BA_LANDMARKS:
             return pose
-        result = bundle_adjust(poses_cw, landmarks, self.camera_matrix, c)
+        priors = np.array([self._keyframe_prior[kf.frame] for kf in self._window[1:]])
+        sigmas = np.array([self._keyframe_prior_sigma[kf.frame] for kf in self._window[1:]])
+        result = bundle_adjust(poses_cw, landmarks, self.camera_matrix, c, motion_priors=priors, motion_prior_sigmas=sigmas)
         if not (np.all(np.isfinite(result.poses_cw)) and np.all(np.isfinite(result.positions))):
             return pose  # keep the frame-to-frame estimate rather than a diverged adjustment
         self.stats.ba_runs += 1
