@@ -138,30 +138,33 @@ def test_the_runner_asks_before_moving_and_a_no_moves_nothing(goal_policy, sim_n
 def test_ctrl_c_sends_a_stop_and_closes_the_connection(goal_policy, sim_node, capsys, monkeypatch):
     from aubo_envs.ros.backend import RosJointBackend
 
-    stepping = threading.Event()
+    sent: list[int] = []  # the runner's step commands so far
     command = RosJointBackend.command
 
     def counted_command(self, targets):
-        stepping.set()
+        sent.append(1)
         return command(self, targets)
 
     monkeypatch.setattr(RosJointBackend, "command", counted_command)
-    heard: dict[str, Listener] = {}
+    heard: dict = {}
 
     def interrupt_mid_episode() -> None:
-        # Listen once the runner publishes, and interrupt only once this listener hears it, so that it hears the
-        # stop too (on a loaded machine a listener made earlier could connect after the run had ended).
-        stepping.wait(60.0)
-        listener = heard["listener"] = Listener(sim_node.command_topic)
+        # Listen once the runner publishes, and interrupt once this listener hears it (so that it hears the stop
+        # too), or at the latest after 20 commands, early in the first of 3 episodes of 50 steps.
         deadline = time.monotonic() + 60.0
-        while len(listener.messages) < 3 and time.monotonic() < deadline:  # the arm is on its way
+        while not sent and time.monotonic() < deadline:
             time.sleep(0.01)
+        listener = heard["listener"] = Listener(sim_node.command_topic)
+        while len(listener.messages) < 3 and len(sent) < 20 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        heard["at interrupt"] = {"commands sent": len(sent), "messages heard": len(listener.messages)}
         os.kill(os.getpid(), signal.SIGINT)
 
     interrupter = threading.Thread(target=interrupt_mid_episode, daemon=True)
     interrupter.start()
     argv = ["--model", str(goal_policy), *ros_args(sim_node), "--yes", "--speed-scale", "0.5", "--episodes", "3"]
-    assert run(argv) == 130
+    status = run(argv)
+    assert status == 130, (status, heard.get("at interrupt"), len(sent))
     assert own_lines(capsys.readouterr().err)[-1] == "interrupted: stop command sent, connection closed"
     interrupter.join(5.0)
     listener = heard["listener"]
