@@ -146,6 +146,8 @@ def test_ctrl_c_sends_a_stop_and_closes_the_connection(goal_policy, sim_node, ca
         return command(self, targets)
 
     monkeypatch.setattr(RosJointBackend, "command", counted_command)
+    # Ctrl-C at a terminal: a shell without job control starts background jobs with SIGINT ignored, which Python keeps
+    previous_handler = signal.signal(signal.SIGINT, signal.default_int_handler)
     heard: dict = {}
 
     def interrupt_mid_episode() -> None:
@@ -163,7 +165,10 @@ def test_ctrl_c_sends_a_stop_and_closes_the_connection(goal_policy, sim_node, ca
     interrupter = threading.Thread(target=interrupt_mid_episode, daemon=True)
     interrupter.start()
     argv = ["--model", str(goal_policy), *ros_args(sim_node), "--yes", "--speed-scale", "0.5", "--episodes", "3"]
-    status = run(argv)
+    try:
+        status = run(argv)
+    finally:
+        signal.signal(signal.SIGINT, previous_handler)
     assert status == 130, (status, heard.get("at interrupt"), len(sent))
     assert own_lines(capsys.readouterr().err)[-1] == "interrupted: stop command sent, connection closed"
     interrupter.join(5.0)
