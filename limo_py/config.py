@@ -347,6 +347,8 @@ class BundleAdjustmentConfig(_Group):
         unbiased (docs/limo.md). 0 leaves it out
     :param motion_prior_cauchy: Cauchy scale of that cost, in standard deviations
     :param motion_prior_min_sigma: floor of the standard deviation, as a fraction of the pair's length
+    :param threaded: run each keyframe's landmark selection and adjustment on a second thread while the next frames
+        are tracked, as LIMO does (the trajectory is the same to the last bit; ``limo_py/pipeline.py`` says why)
     """
 
     group: ClassVar[str] = "ba"
@@ -365,6 +367,7 @@ class BundleAdjustmentConfig(_Group):
     motion_prior_weight: float = _p(1.0, ge=0.0)
     motion_prior_cauchy: float = _p(3.0, gt=0.0)
     motion_prior_min_sigma: float = _p(0.002, gt=0.0)
+    threaded: bool = _p(True)
 
 
 #: The groups of :class:`LimoConfig`, by attribute name.

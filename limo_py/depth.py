@@ -14,7 +14,7 @@ import numpy as np
 
 from limo_py.config import LimoConfig
 from limo_py.ground import GroundPlane
-from limo_py.se3 import left_jacobians, rotation_vector, skew
+from limo_py.se3 import homogeneous, left_jacobians, rotation_vector, skew
 
 _HISTOGRAM_BINS = 48
 #: Time of one turn of the lidar (a 10 Hz Velodyne, as KITTI's HDL-64).
@@ -231,7 +231,7 @@ def estimate_depths(
         return FeatureDepths(depth=depth, on_ground=on_ground, plane_normal=plane_normal)
     height, width = lidar.index.shape
     k_inv = np.linalg.inv(camera_matrix)
-    rays = np.c_[features, np.ones(n)] @ k_inv.T
+    rays = homogeneous(features) @ k_inv.T
 
     # Points in the box around each feature: (N, B) indices into lidar.points.
     ox, oy = np.meshgrid(

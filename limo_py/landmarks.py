@@ -17,6 +17,7 @@ import numpy as np
 
 from limo_py.config import LimoConfig
 from limo_py.keyframes import Keyframe
+from limo_py.se3 import homogeneous
 
 #: Triangulated landmarks need at least this angle between the two viewing rays.
 MIN_PARALLAX_DEG = 0.5
@@ -58,7 +59,7 @@ def _plane_normals(keyframe: Keyframe) -> np.ndarray:
 
 
 def _back_project(point: np.ndarray, depth: np.ndarray, k_inv: np.ndarray, pose_cw: np.ndarray) -> np.ndarray:
-    camera = (np.c_[point, np.ones(len(point))] @ k_inv.T) * depth[:, None]
+    camera = (homogeneous(point) @ k_inv.T) * depth[:, None]
     rotation, translation = pose_cw[:, :3, :3], pose_cw[:, :3, 3]
     return np.einsum("nji,nj->ni", rotation, camera - translation)
 
@@ -69,8 +70,8 @@ def _triangulate(
     """Midpoint triangulation of many point pairs; returns world points and a validity mask."""
     centre1 = -np.einsum("nji,nj->ni", pose1[:, :3, :3], pose1[:, :3, 3])
     centre2 = -np.einsum("nji,nj->ni", pose2[:, :3, :3], pose2[:, :3, 3])
-    d1 = np.einsum("nji,nj->ni", pose1[:, :3, :3], np.c_[x1, np.ones(len(x1))] @ k_inv.T)
-    d2 = np.einsum("nji,nj->ni", pose2[:, :3, :3], np.c_[x2, np.ones(len(x2))] @ k_inv.T)
+    d1 = np.einsum("nji,nj->ni", pose1[:, :3, :3], homogeneous(x1) @ k_inv.T)
+    d2 = np.einsum("nji,nj->ni", pose2[:, :3, :3], homogeneous(x2) @ k_inv.T)
     d1 /= np.linalg.norm(d1, axis=1, keepdims=True)
     d2 /= np.linalg.norm(d2, axis=1, keepdims=True)
     baseline = centre2 - centre1

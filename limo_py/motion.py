@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
-from limo_py.se3 import left_jacobians, pose_matrix, pose_vector, rotation_matrices, skew, skews
+from limo_py.se3 import homogeneous, left_jacobians, pose_matrix, pose_vector, rotation_matrices, skew, skews
 
 #: Weight (per metre) of the scale prior used when too few features have depth to fix the scale.
 SCALE_PRIOR_WEIGHT = 100.0
@@ -92,8 +92,8 @@ def sampson_distances(
     :return: (M,) signed distances
     """
     fundamental = k_inv.T @ skew(translation) @ rotation @ k_inv
-    h1 = np.c_[x1, np.ones(len(x1))]
-    h2 = np.c_[x2, np.ones(len(x2))]
+    h1 = homogeneous(x1)
+    h2 = homogeneous(x2)
     f_x1 = h1 @ fundamental.T
     ft_x2 = h2 @ fundamental
     algebraic = np.einsum("ij,ij->i", h2, f_x1)
@@ -120,8 +120,8 @@ def sampson_jacobian(
     """
     rotation = rotation_matrices(rotvec[None])[0]
     essential = skew(translation) @ rotation
-    y1 = np.c_[x1, np.ones(len(x1))] @ k_inv.T
-    y2 = np.c_[x2, np.ones(len(x2))] @ k_inv.T
+    y1 = homogeneous(x1) @ k_inv.T
+    y2 = homogeneous(x2) @ k_inv.T
     a2 = k_inv.T[:2]
     e_y1, et_y2 = y1 @ essential.T, y2 @ essential
     u, v = e_y1 @ a2.T, et_y2 @ a2.T

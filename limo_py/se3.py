@@ -1,8 +1,19 @@
-"""Rigid transforms as 6-vectors (rotation vector, translation), vectorised over many poses."""
+"""Rigid transforms as 6-vectors (rotation vector, translation), vectorised over many poses, and homogeneous points."""
 
 from __future__ import annotations
 
 import numpy as np
+
+
+def homogeneous(points: np.ndarray) -> np.ndarray:
+    """
+    :param points: (N, d) points
+    :return: (N, d + 1) float64 with a last column of ones (``np.c_[points, ones]`` without its indexing overhead,
+        which showed in the per-frame profile)
+    """
+    out = np.ones((len(points), points.shape[1] + 1))
+    out[:, :-1] = points
+    return out
 
 
 def rotation_matrices(rotvecs: np.ndarray) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 import json
 import shutil
+import threading
 
 import numpy as np
 import pytest
@@ -198,3 +199,25 @@ def test_tiny_ga_tune_run_completes(dataset, tmp_path):
     assert ok, [r.get("error") for r in records]
     assert all(r["fitness"] > 0 for r in ok)
     assert (out / "best.yaml").exists()
+
+
+def test_the_threaded_bundle_adjustment_gives_the_same_trajectory_to_the_last_bit(dataset):
+    sequence = KittiSequence(dataset / "sequences" / "04")
+    threads_before = threading.active_count()
+    threaded, on_thread = run_sequence(sequence, LimoConfig().replace(threaded=True), max_frames=20, progress=False)
+    inline, in_line = run_sequence(sequence, LimoConfig().replace(threaded=False), max_frames=20, progress=False)
+    assert on_thread.ba_runs > 0 and on_thread.ba_runs == in_line.ba_runs and on_thread.ba_resolves == in_line.ba_resolves
+    assert on_thread.keyframes == in_line.keyframes
+    np.testing.assert_array_equal(threaded, inline)
+    assert threading.active_count() == threads_before  # run_sequence leaves no backend thread behind
+
+
+@pytest.mark.parametrize("threaded", [True, False])
+def test_an_error_in_the_bundle_adjustment_reaches_the_caller(dataset, monkeypatch, threaded):
+    def broken(*args, **kwargs):
+        raise FloatingPointError("the adjustment failed")
+
+    monkeypatch.setattr("limo_py.pipeline.bundle_adjust", broken)
+    sequence = KittiSequence(dataset / "sequences" / "04")
+    with pytest.raises(FloatingPointError, match="the adjustment failed"):
+        run_sequence(sequence, LimoConfig().replace(threaded=threaded), max_frames=10, progress=False)
