@@ -56,6 +56,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _cli import UsageError, parse_seeds  # noqa: E402
 from _machine import machine_description  # noqa: E402
 from _odometry import load_average  # noqa: E402
 from _page import write_page  # noqa: E402
@@ -90,10 +91,6 @@ CHECK_KEYS: RecordKeys = {
     "pipeline_seed": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
     "status": (lambda v: v in ("ok", "failed", "timeout", "killed"), "ok, failed, timeout or killed"),
 }
-
-
-class UsageError(Exception):
-    """Bad command-line input: one line on stderr and exit status 2."""
 
 
 class SearchFailed(Exception):
@@ -142,21 +139,6 @@ def parse_sequences(text: str, flag: str) -> list[SequenceSpec]:
     if len(set(specs)) != len(specs):
         raise UsageError(f"{flag} {text!r}: a sequence is given twice")
     return specs
-
-
-def parse_seeds(text: str, flag: str) -> list[int]:
-    """``"0,1"`` or ``"0-3"`` -> distinct seeds >= 0; anything else is a :class:`UsageError` naming ``flag``."""
-    try:
-        if "-" in text:
-            low, high = (int(part) for part in text.split("-"))
-            seeds = list(range(low, high + 1))
-        else:
-            seeds = [int(part) for part in text.split(",")]
-    except ValueError:
-        raise UsageError(f"{flag} {text!r}: use a list '0,1' or a range '0-3' of integers >= 0") from None
-    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
-        raise UsageError(f"{flag} {text!r}: need at least one seed, all distinct and >= 0")
-    return seeds
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -5,6 +5,7 @@ sequences not used in tuning. Writes ``docs/results/limo_synth.md`` and plots ``
     python benchmarks/limo_synth.py                      # the documented run (hours on 2 cores, most of it the GA)
     python benchmarks/limo_synth.py --frames 60 --skip-ga  # a quick look
     python benchmarks/limo_synth.py --speed-only           # the speed table alone, printed (page unchanged)
+    python benchmarks/limo_synth.py --speed-only --write-speed  # ... and written to docs/results/limo_speed.md
 
 The GA part runs ``ga-tune --target limo`` into ``benchmarks/runs/limo_synth_ga`` (kept in git, so that a GA longer
 than one sitting resumes where it stopped), or resumes it there: a finished run is reused, so the GA can run first on
@@ -145,33 +146,55 @@ def pick_best(ok: list[dict], fitness: Any, top: int) -> tuple[dict[str, float |
     return params, mean
 
 
+#: The speed sequences at KITTI's resolution, (name, preset, seed): the clean street, the hard street, a hard urban one.
+SPEED_SEQUENCES = [("speed04", "04", 2), ("speed04h", "04h", 2), ("speed00h", "00h", 2)]
+#: limo_py's variants in the speed table: the parameters each changes from the defaults.
+SPEED_VARIANTS: dict[str, dict[str, object]] = {
+    "limo_py": {},
+    "limo_py, adjustment on the tracking thread": {"ba.threaded": False},
+}
+SPEED_PAGE = ROOT / "docs" / "results" / "limo_speed.md"
+
+
 def speed_section(data: Path, frames: int, repeats: int, cores: str) -> list[str]:
     """
-    limo_py (defaults) and KISS-ICP on the same KITTI-resolution sequence, run alternately ``repeats`` times each so
-    that both see the same load; :return: the page's lines (median s/frame, their ratio, limo_py's stages).
+    limo_py (defaults, and with the bundle adjustment on the tracking thread) and KISS-ICP on the same
+    KITTI-resolution sequences, run in turn ``repeats`` times each so that all see the same load; :return: the
+    page's lines (median s/frame, the ratios to KISS-ICP, limo_py's stages).
     """
-    sequence = ensure_sequence(data, "speed04", "04", 2, frames, SensorRig(scale=1.0))
+    methods = [*SPEED_VARIANTS, "KISS-ICP"]
     load_before = load_average()
-    limo_seconds, kiss_seconds, stages = [], [], []
-    for _ in range(repeats):
-        _, stats = run_sequence(sequence, LimoConfig(), progress=False)
-        limo_seconds.append(stats.seconds_per_frame)
-        stages.append({stage: seconds / len(stats.seconds) for stage, seconds in stats.stage_seconds.items()})
-        kiss_seconds.append(kiss_icp_poses(sequence, deskew=False)[1])
-    limo, kiss = float(np.median(limo_seconds)), float(np.median(kiss_seconds))
-    per_stage = {stage: float(np.median([s[stage] for s in stages])) for stage in STAGES}
+    table = ["| sequence | " + " | ".join(methods) + " | limo_py / KISS-ICP | goal |", "|---" * (len(methods) + 3) + "|"]
+    stage_notes = []
+    for name, preset, seed in SPEED_SEQUENCES:
+        sequence = ensure_sequence(data, name, preset, seed, frames, SensorRig(scale=1.0))
+        seconds: dict[str, list[float]] = {method: [] for method in methods}
+        stages = []
+        for _ in range(repeats):
+            for label, overrides in SPEED_VARIANTS.items():
+                _, stats = run_sequence(sequence, LimoConfig().replace(**overrides), progress=False)
+                seconds[label].append(stats.seconds_per_frame)
+                if not overrides:
+                    stages.append({stage: total / len(stats.seconds) for stage, total in stats.stage_seconds.items()})
+            seconds["KISS-ICP"].append(kiss_icp_poses(sequence, deskew=False)[1])
+        median = {method: float(np.median(values)) for method, values in seconds.items()}
+        table.append(
+            f"| {name} (preset {preset}) | "
+            + " | ".join(f"{median[m]:.3f} [{min(seconds[m]):.3f}, {max(seconds[m]):.3f}]" for m in methods)
+            + f" | {median['limo_py'] / median['KISS-ICP']:.1f} | <= 0.1 |"
+        )
+        per_stage = {stage: float(np.median([s[stage] for s in stages])) for stage in STAGES}
+        stage_notes.append(f"{name} " + ", ".join(f"{stage} {value:.3f}" for stage, value in per_stage.items()))
     return [
         f"## Speed at KITTI resolution (1241x376), on cores {cores}",
         "",
-        "| method | s/frame | goal |",
-        "|---|---|---|",
-        f"| limo_py | {limo:.3f} | <= 0.1 (LIMO in C++: about 0.2) |",
-        f"| KISS-ICP | {kiss:.3f} | |",
+        *table,
         "",
-        f"limo_py / KISS-ICP time ratio: {limo / kiss:.1f}. Median of {repeats} alternating runs each, processing time "
-        f"only (files read outside the timer), {frames} frames of preset 04; limo_py runs on one thread, KISS-ICP on "
-        f"as many as it takes. limo_py's stages (s/frame): "
-        + ", ".join(f"{stage} {seconds:.3f}" for stage, seconds in per_stage.items())
+        f"s/frame, the median [min, max] of {repeats} runs each, taken in turn; processing time only (files read "
+        f"outside the timer), {frames} frames per sequence. limo_py runs its bundle adjustment on a second thread "
+        "(`ba.threaded`), or on the tracking thread in the middle column; KISS-ICP runs on as many threads as it takes. "
+        "LIMO in C++ takes about 0.2 s. limo_py's stages (s/frame, the bundle adjustment's is the wait for its thread): "
+        + "; ".join(stage_notes)
         + f". Load average before {load_before}, after {load_average()}.",
         "",
     ]
@@ -185,8 +208,11 @@ def main(argv: list[str] | None = None) -> int:
         "--scale", type=float, default=1.0, help="image scale of the accuracy and tuning sequences (1: KITTI's 1241x376)"
     )
     parser.add_argument("--speed-frames", type=int, default=40, help="frames of the full-resolution speed sequence")
-    parser.add_argument("--speed-repeats", type=int, default=3, help="alternating limo_py / KISS-ICP runs (default 3)")
+    parser.add_argument("--speed-repeats", type=int, default=5, help="runs of each method, taken in turn (default 5)")
     parser.add_argument("--speed-only", action="store_true", help="print the speed table only (the page is left as it is)")
+    parser.add_argument(
+        "--write-speed", action="store_true", help=f"with --speed-only: also write it to {SPEED_PAGE.relative_to(ROOT)}"
+    )
     parser.add_argument("--tune-frames", type=int, default=80, help="frames of each tuning sequence used by the GA")
     parser.add_argument("--population", type=int, default=16, help="GA population (default 16)")
     parser.add_argument("--generations", type=int, default=5, help="steady-state GA steps (default 5)")
@@ -204,8 +230,14 @@ def main(argv: list[str] | None = None) -> int:
     rig = SensorRig(scale=args.scale)
     cores = pin_to_two_cores()
     if args.speed_only:
-        print("\n".join(speed_section(data, args.speed_frames, args.speed_repeats, cores)))
+        section = speed_section(data, args.speed_frames, args.speed_repeats, cores)
+        print("\n".join(section))
+        if args.write_speed:
+            generated = "\n".join([f"Machine: {machine_description()}.", "", *section])
+            write_page(SPEED_PAGE, "limo_py's speed against KISS-ICP", generated)
         return 0
+    if args.write_speed:
+        parser.error("--write-speed needs --speed-only (a full run writes the speed into the accuracy page)")
     load_before = load_average()
     started = time.time()
 

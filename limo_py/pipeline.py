@@ -431,6 +431,7 @@ def run_sequence(
         for index in tqdm(range(count), desc=f"limo {sequence.name}", unit="frame", disable=not progress):
             image, scan, labels = sequence.read_image(index), sequence.read_lidar(index), sequence.read_labels(index)
             odometry.process(image, scan, float(sequence.times[index]), labels)
+        odometry.finish()  # the last adjustment's wait counts as processing time
     finally:
         odometry.close()
     return odometry.poses(), odometry.stats

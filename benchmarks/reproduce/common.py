@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from benchmarks._cli import UsageError, parse_seeds  # noqa: F401 (the scripts import them from here)
 from benchmarks._machine import machine_description
 from benchmarks._page import write_page  # noqa: F401 (the scripts import it from here)
 from ga_tune.errors import ConfigError
@@ -90,10 +91,6 @@ SCHEDULES = ("authors", "per-step")
 
 # the zoo-config keys of the authors' schedule, dropped for ``--schedule per-step``
 _AUTHORS_KEYS = ("target_update_interval", "simultaneous_gradients")
-
-
-class UsageError(Exception):
-    """Bad command-line input: the scripts print it and exit with status 2."""
 
 
 def parse_zoo_value(value: Any) -> Any:
@@ -415,21 +412,6 @@ def resolve_outputs(args: argparse.Namespace, name: str, smoke: dict[str, Any]) 
 def command_line(name: str, argv: Sequence[str] | None) -> str:
     """The command that made a page, for its header."""
     return f"python -m benchmarks.reproduce.{name} " + " ".join(argv if argv is not None else sys.argv[1:])
-
-
-def parse_seeds(text: str) -> list[int]:
-    """``"0-9"``, ``"0,3,5"`` or one seed ``"4"`` -> a list of distinct non-negative seeds."""
-    try:
-        if "-" in text:
-            low, high = (int(part) for part in text.split("-"))
-            seeds = list(range(low, high + 1))
-        else:
-            seeds = [int(part) for part in text.split(",")]
-    except ValueError:
-        raise UsageError(f"--seeds {text!r}: use a range '0-9', a list '0,3,5' or one seed '4'") from None
-    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
-        raise UsageError(f"--seeds {text!r}: need at least one seed, all distinct and >= 0")
-    return seeds
 
 
 def parse_envs(text: str) -> list[str]:
