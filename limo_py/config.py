@@ -112,6 +112,13 @@ class TrackingConfig(_Group):
         corner after every KLT step (``cv2.cornerSubPix``), so that the error of a long track stops adding up; 0 leaves
         the KLT positions alone
     :param klt_subpixel_max_shift_px: a re-localisation that moves a point further than this is ignored
+    :param klt_affine_iterations: Gauss-Newton iterations of an affine Lucas-Kanade refinement of each KLT track at full
+        resolution (the window's translation and its 2 x 2 deformation, against the previous frame's window). The
+        translation-only KLT is biased on the ground, whose image stretches and shears from frame to frame near the
+        car: on the hard presets its flows there came out about 0.3 % short (on flat ground 0.9 %), and so did the
+        path. Off (0) by default: the refinement removes that bias, but with the mounting errors of the synthetic
+        sequences it lowered t_err on some and raised it on others (docs/limo.md, "Affine track refinement"), and it
+        costs about 34 ms per frame at KITTI's resolution (6 iterations)
     :param max_forward_backward_px: a track is dropped when tracking back lands further than this from its start
     :param flow_neighbours: neighbours compared in the flow-based outlier rejection
     :param flow_outlier_px: a feature whose flow differs from its neighbours' median flow by more than this and points
@@ -134,6 +141,7 @@ class TrackingConfig(_Group):
     klt_pyramid_levels: int = _p(4, ge=1)
     klt_subpixel_window_px: int = _p(0, ge=0)
     klt_subpixel_max_shift_px: float = _p(1.0, gt=0.0)
+    klt_affine_iterations: int = _p(0, ge=0)
     max_forward_backward_px: float = _p(1.0, gt=0.0)
     flow_neighbours: int = _p(8, ge=1)
     flow_outlier_px: float = _p(3.0, ge=0.0)

@@ -116,6 +116,86 @@ def flow_outliers(
     return (deviation > threshold_px) & (turned | stuck)
 
 
+#: An affine refinement that moves a track further than this from the KLT result, or deforms the window by more than
+#: ``AFFINE_MAX_DEFORMATION`` (any entry of the 2 x 2 deformation), failed and keeps the KLT result.
+AFFINE_MAX_SHIFT_PX, AFFINE_MAX_DEFORMATION = 1.5, 0.5
+
+
+def affine_refine(
+    previous_image: np.ndarray,
+    image: np.ndarray,
+    previous: np.ndarray,
+    points: np.ndarray,
+    *,
+    half_window: int,
+    iterations: int,
+) -> np.ndarray:
+    """
+    Affine Lucas-Kanade refinement of tracks: for each track, the position ``q`` and 2 x 2 deformation ``D`` that
+    minimise ``sum_w (I(q + (1 + D) w) - I_prev(p + w) - mean)^2`` over the (2 half_window + 1)^2 window offsets w
+    (Gauss-Newton from the KLT position, D = 0; the mean difference is removed, so a brightness offset cancels).
+    A translation-only window matched across a stretching, shearing image (the ground ahead of a forward-moving car)
+    is biased; with the deformation estimated, the window's centre maps to the centre.
+
+    :param previous_image: the previous (normalised) image
+    :param image: the current (normalised) image
+    :param previous: (N, 2) positions in the previous image
+    :param points: (N, 2) their KLT positions in the current image
+    :param half_window: half side of the window
+    :param iterations: Gauss-Newton iterations
+    :return: (N, 2) refined positions (the KLT positions where the refinement failed)
+    """
+    if not len(points) or iterations == 0:
+        return points
+    image_f = image.astype(np.float32)
+    # The image and its gradients as one 3-channel image: one remap samples all three.
+    gradient_x = cv2.Scharr(image, cv2.CV_32F, 1, 0, scale=1 / 32)
+    stacked = cv2.merge([image_f, gradient_x, cv2.Scharr(image, cv2.CV_32F, 0, 1, scale=1 / 32)])
+    offsets = np.arange(-half_window, half_window + 1, dtype=np.float64)
+    oy, ox = np.meshgrid(offsets, offsets, indexing="ij")
+    wx, wy = ox.ravel(), oy.ravel()
+    # J = [gx, gy, gx wx, gx wy, gy wx, gy wy] per window pixel, so J^T J and J^T r are window sums of the gradient
+    # products against the monomials of (1, wx, wy): (N, K) x (K, 9) products instead of an (N, K, 6, 6) one.
+    basis = np.stack([np.ones_like(wx), wx, wy], axis=1)  # (K, 3)
+    monomials = np.stack([basis[:, i] * basis[:, j] for i in range(3) for j in range(3)], axis=1)  # (K, 9)
+    # Parameter i of J is (gradient component, basis entry): (x, 1), (y, 1), (x, wx), (x, wy), (y, wx), (y, wy).
+    component = np.array([0, 1, 0, 0, 1, 1])
+    entry = np.array([0, 0, 1, 2, 1, 2])
+
+    def sample(source: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        out = cv2.remap(source, x.astype(np.float32), y.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return out.astype(np.float64)
+
+    previous = previous.astype(np.float64)
+    template = sample(previous_image.astype(np.float32), previous[:, 0, None] + wx, previous[:, 1, None] + wy)
+    q = points.astype(np.float64).copy()
+    d = np.zeros((len(q), 4))  # D = [[d0, d1], [d2, d3]]
+    for _ in range(iterations):
+        x = q[:, 0, None] + (1.0 + d[:, 0, None]) * wx + d[:, 1, None] * wy
+        y = q[:, 1, None] + d[:, 2, None] * wx + (1.0 + d[:, 3, None]) * wy
+        values = sample(stacked, x, y)  # (N, K, 3)
+        residual = values[:, :, 0] - template
+        residual -= residual.mean(axis=1, keepdims=True)
+        gx, gy = values[:, :, 1], values[:, :, 2]
+        sums = {(0, 0): (gx * gx) @ monomials, (0, 1): (gx * gy) @ monomials, (1, 1): (gy * gy) @ monomials}
+        sums[(1, 0)] = sums[(0, 1)]
+        hessian = np.empty((len(q), 6, 6))
+        for i in range(6):
+            for j in range(6):
+                hessian[:, i, j] = sums[(component[i], component[j])][:, 3 * entry[i] + entry[j]]
+        hessian += 1e-6 * np.eye(6)
+        gradient = (np.stack([gx * residual, gy * residual]) @ basis)[component, :, entry].T  # (N, 6)
+        step = -np.linalg.solve(hessian, gradient[..., None])[..., 0]
+        q += step[:, :2]
+        d += step[:, 2:]
+    failed = (
+        ~np.all(np.isfinite(q), axis=1)
+        | (np.linalg.norm(q - points, axis=1) > AFFINE_MAX_SHIFT_PX)
+        | (np.abs(d).max(axis=1) > AFFINE_MAX_DEFORMATION)
+    )
+    return np.where(failed[:, None], points, q).astype(points.dtype)
+
+
 class FeatureTracker:
     """
     Tracks corners from frame to frame and tops them up with new detections in empty image regions.
@@ -184,6 +264,14 @@ class FeatureTracker:
                 max_angle_deg=t.flow_outlier_angle_deg,
             )
             ids, points, previous = ids[~outliers], points[~outliers], previous[~outliers]
+            points = affine_refine(
+                self._previous_image,
+                image,
+                previous,
+                points,
+                half_window=t.klt_window_px // 2,
+                iterations=t.klt_affine_iterations,
+            )
             points = self._relocalise(image, points)
         new_points = self._detect(image, points)
         new_ids = np.arange(self._next_id, self._next_id + len(new_points))

@@ -221,3 +221,24 @@ def test_an_error_in_the_bundle_adjustment_reaches_the_caller(dataset, monkeypat
     sequence = KittiSequence(dataset / "sequences" / "04")
     with pytest.raises(FloatingPointError, match="the adjustment failed"):
         run_sequence(sequence, LimoConfig().replace(threaded=threaded), max_frames=10, progress=False)
+
+
+def test_the_affine_track_refinement_is_off_by_default_and_used_when_asked(dataset, monkeypatch):
+    import limo_py.features as features
+
+    calls = []
+    refine = features.affine_refine
+
+    def counting(*args, **kwargs):
+        calls.append(kwargs["iterations"])
+        return refine(*args, **kwargs)
+
+    monkeypatch.setattr(features, "affine_refine", counting)
+    sequence = KittiSequence(dataset / "sequences" / "04")
+    plain, _ = run_sequence(sequence, LimoConfig(), max_frames=8, progress=False)
+    assert set(calls) == {0}  # called with 0 iterations: the KLT positions are kept
+    calls.clear()
+    refined, _ = run_sequence(sequence, LimoConfig().replace(klt_affine_iterations=6), max_frames=8, progress=False)
+    assert set(calls) == {6} and len(calls) == 7  # every frame after the first
+    assert not np.array_equal(plain, refined)
+    np.testing.assert_allclose(refined[-1, :3, 3], plain[-1, :3, 3], atol=0.05)  # the same drive, to a few cm
