@@ -7,6 +7,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from limo_py.bundle_adjustment import BundleResult, bundle_adjust
@@ -74,9 +75,9 @@ class LimoOdometry:
 
     With ``ba.threaded`` (the default) a keyframe's landmark selection and bundle adjustment run on a second thread
     while the next frames are tracked, as in LIMO, and are applied when the next keyframe starts from the adjusted one
-    (or in :meth:`finish`). No frame-to-frame step reads a keyframe's absolute pose, so :meth:`poses` is the same to
-    the last bit either way; only the pose :meth:`process` returns between two keyframes lacks the adjustment still
-    running.
+    (or in :meth:`finish`); BLAS runs on one thread until :meth:`close`. No frame-to-frame step reads a keyframe's
+    absolute pose, so :meth:`poses` is the same to the last bit either way; only the pose :meth:`process` returns
+    between two keyframes lacks the adjustment still running.
 
     :param calibration: camera 0 intrinsics and the lidar-to-camera transform
     :param image_size: (width, height) of the images
@@ -106,6 +107,9 @@ class LimoOdometry:
         self._previous: tuple[np.ndarray, np.ndarray] | None = None  # the previous frame's feature ids and depths
         self._since_keyframe = np.eye(4)  # the previous frame's pose relative to its keyframe
         self._backend = ThreadPoolExecutor(max_workers=1, thread_name_prefix="limo-ba") if self.config.ba.threaded else None
+        # BLAS's own threads and the backend thread fight over the cores: with OpenBLAS's default of one thread per
+        # core, threaded runs took 0.4-0.9 s per frame on 2 cores instead of 0.1. One BLAS thread until close().
+        self._blas_limit = threadpool_limits(limits=1, user_api="blas") if self._backend is not None else None
         self._adjusting: tuple[list[Keyframe], Future] | None = None  # the window on the backend thread
         self._last_motion = np.eye(4)
         self._previous_points = np.zeros((0, 2))
@@ -378,11 +382,15 @@ class LimoOdometry:
             self.stats.stage_seconds["backend"] += waited
 
     def close(self) -> None:
-        """Stop the backend thread once its adjustment has finished (:meth:`poses` applies it); :func:`run_sequence`
-        calls this, also when a frame fails. Frames processed afterwards are adjusted on the calling thread."""
+        """Stop the backend thread once its adjustment has finished (:meth:`poses` applies it) and give BLAS back its
+        threads; :func:`run_sequence` calls this, also when a frame fails. Frames processed afterwards are adjusted
+        on the calling thread."""
         if self._backend is not None:
             self._backend.shutdown(wait=True)
             self._backend = None
+        if self._blas_limit is not None:
+            self._blas_limit.restore_original_limits()
+            self._blas_limit = None
 
     def poses(self) -> np.ndarray:
         """:return: (N, 4, 4) camera-to-world poses of all frames processed so far"""

@@ -242,3 +242,28 @@ def test_the_affine_track_refinement_is_off_by_default_and_used_when_asked(datas
     assert set(calls) == {6} and len(calls) == 7  # every frame after the first
     assert not np.array_equal(plain, refined)
     np.testing.assert_allclose(refined[-1, :3, 3], plain[-1, :3, 3], atol=0.05)  # the same drive, to a few cm
+
+
+def test_a_threaded_run_holds_blas_to_one_thread_and_gives_it_back(dataset, monkeypatch):
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    import limo_py.pipeline as pipeline
+
+    def blas_threads() -> list[int]:
+        return [info["num_threads"] for info in threadpool_info() if info["user_api"] == "blas"]
+
+    during: list[list[int]] = []
+    adjust = pipeline.bundle_adjust
+
+    def watching(*args, **kwargs):
+        during.append(blas_threads())
+        return adjust(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "bundle_adjust", watching)
+    with threadpool_limits(limits=2, user_api="blas"):  # as OpenBLAS starts on a 2-core machine
+        before = blas_threads()
+        run_sequence(KittiSequence(dataset / "sequences" / "04"), LimoConfig(), max_frames=10, progress=False)
+        after = blas_threads()
+    assert before and all(threads == 2 for threads in before)
+    assert during and all(threads == [1] * len(before) for threads in during)  # on the backend thread, too
+    assert after == before
