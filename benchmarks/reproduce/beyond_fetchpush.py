@@ -9,7 +9,8 @@ episodes; a run stops at its first test with success >= 0.85 (that test's env-st
 - ``AACHER ...``: :class:`sb3_aacher.AACHER` candidates (``CANDIDATES``): the paper's setup (``zoo_configs/aacher.yml``)
   or, for ``AACHER A1C1 GA ...``, baselines' DDPG+HER with Table 3.1's GA values (``ddpg_her_ga.yml``), with the
   ensemble size, update-to-data ratio (gradient steps per env step), batch and layer norm changed; ``M2``: REDQ's
-  target, the minimum over 2 target critics drawn at each gradient step. ``--schedule`` (default ``authors``: one
+  target, the minimum over 2 target critics drawn at each gradient step; ``EBP``: episodes replayed in proportion to
+  their trajectory energy (:class:`sb3_aacher.EnergyHerReplayBuffer`). ``--schedule`` (default ``authors``: one
   target update per cycle, and the configs' other authors' options) applies to them; the rows measured before
   2026-12-18 ran ``per-step``, and keep their keys under it
 - ``DDPG+HER (rl-zoo)``: SB3 DDPG + HER with rl-zoo3's FetchPush hyperparameters (``tqc.yml``: rl-zoo3 has no DDPG
@@ -106,6 +107,12 @@ CANDIDATES: dict[str, tuple[str, dict, float]] = {
     "AACHER A1C1 GA B2048 UTD0.4 lr2e-3": (
         "ddpg_her_ga.yml",
         {**A1C1, "batch_size": 2048, "learning_rate": 2e-3, "actor_learning_rate": 2e-3, "critic_learning_rate": 2e-3},
+        0.4,
+    ),
+    # Energy-Based Prioritization (Zhao and Tresp 2018): episodes in which the block moved are replayed more
+    "AACHER A1C1 GA B2048 UTD0.4 EBP": (
+        "ddpg_her_ga.yml",
+        {**A1C1, "batch_size": 2048, "replay_buffer_class": "EnergyHerReplayBuffer"},
         0.4,
     ),
     # REDQ's target (Chen et al. 2021; with HER, Hiraoka 2023): the minimum over M of the target critics, drawn per step
