@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.vec_env import VecEnv
@@ -211,6 +212,9 @@ def train_epochs(
     else:
         steps_per_epoch = schedule.steps_per_epoch or schedule.n_cycles * steps_per_cycle * env.num_envs
 
+    if not model._custom_logger and model.verbose == 0 and model.tensorboard_log is None:
+        # SB3 would make a new empty folder in the temp dir at every learn(), i.e. every epoch: the same silent logger
+        model.set_logger(Logger(folder=None, output_formats=[]))
     history: list[EpochRecord] = []
     if checkpoint is not None:
         history = [EpochRecord(**record) for record in load_checkpoint(checkpoint, model, asdict(schedule), eval_env)]

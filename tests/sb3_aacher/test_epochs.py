@@ -1,5 +1,6 @@
 """Baselines-style epochs on real SB3 models, the "first epoch reaching the target" rule, and BaselinesDDPG."""
 
+import tempfile
 from dataclasses import asdict
 
 import numpy as np
@@ -61,6 +62,17 @@ def test_off_policy_epochs_count_steps_over_all_envs_and_test_with_normalised_ob
         assert -50.0 <= record.test_reward <= 0.0 and record.test_q_mean is not None
     assert history[1].wall_time > history[0].wall_time > 0
     assert model.get_vec_normalize_env().obs_rms["observation"].count > per_epoch  # stats from training only
+
+
+def test_epochs_leave_no_logger_folders_and_still_report_the_train_q(tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where SB3's default logger makes one folder per learn()
+    model = ddpg(n_envs=1, batch_size=32)
+    schedule = EpochSchedule(n_epochs=3, n_cycles=1, n_batches=2, n_test_episodes=1)
+    history = train_epochs(model, make_vec_env("FetchReach-v4", n_envs=1, seed=1), schedule)
+    assert list(tmp_path.glob("SB3-*")) == []
+    assert all(record.train_q_mean is not None for record in history)
+    model.learn(100)  # the silent logger stays on for the model's own learn()
+    assert list(tmp_path.glob("SB3-*")) == []
 
 
 def test_stop_ends_training_early():
