@@ -12,28 +12,19 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from sb3_aacher.aacher import AACHER
-    from sb3_aacher.common.her_buffer import EnergyHerReplayBuffer, FastHerReplayBuffer
+    from sb3_aacher.common.her_buffer import FastHerReplayBuffer
     from sb3_aacher.exploration import RandomActionMixin, RandomEpsDDPG, with_random_actions
 
 #: public name -> the module that defines it
 _LAZY = {
     "AACHER": "sb3_aacher.aacher",
-    "EnergyHerReplayBuffer": "sb3_aacher.common.her_buffer",
     "FastHerReplayBuffer": "sb3_aacher.common.her_buffer",
     "RandomActionMixin": "sb3_aacher.exploration",
     "RandomEpsDDPG": "sb3_aacher.exploration",
     "with_random_actions": "sb3_aacher.exploration",
 }
 
-__all__ = [
-    "AACHER",
-    "EnergyHerReplayBuffer",
-    "FastHerReplayBuffer",
-    "RandomActionMixin",
-    "RandomEpsDDPG",
-    "__version__",
-    "with_random_actions",
-]
+__all__ = ["AACHER", "FastHerReplayBuffer", "RandomActionMixin", "RandomEpsDDPG", "__version__", "with_random_actions"]
 
 try:  # pyproject.toml is the one source of the version
     __version__ = version("sb3-aacher")

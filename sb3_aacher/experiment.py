@@ -40,8 +40,6 @@ ALGORITHMS = ("baselines_ddpg", "aacher", "ddpg", "tqc", "ppo", "a2c")
 
 #: the off-policy ones, which get the HER buffer on goal envs
 OFF_POLICY = ("baselines_ddpg", "aacher", "ddpg", "tqc")
-#: the HER buffers (:mod:`sb3_aacher.common.her_buffer`) a RunSpec's ``replay_buffer_class`` may name
-HER_BUFFERS = ("FastHerReplayBuffer", "EnergyHerReplayBuffer")
 
 # RunSpec fields that say where and how often a run checkpoints, not what it computes: not part of its key
 _CHECKPOINT_FIELDS = ("checkpoint_dir", "checkpoint_interval")
@@ -170,11 +168,9 @@ class RunSpec:
         ``aacher`` (:class:`sb3_aacher.AACHER`), SB3's ``ddpg``, ``ppo``, ``a2c``, or sb3-contrib's ``tqc``
     :param env_id: gymnasium id
     :param schedule: keywords of :class:`sb3_aacher.epochs.EpochSchedule`
-    :param hyperparams: model keywords; ``replay_buffer_class`` is one of :data:`HER_BUFFERS` by name
-        (default ``FastHerReplayBuffer``), used only with ``her``
+    :param hyperparams: model keywords (``replay_buffer_class`` is set from ``her``)
     :param her: relabel with :class:`sb3_aacher.FastHerReplayBuffer` (off-policy algorithms only): SB3's
-        ``HerReplayBuffer``'s batches under the same seed, faster (docs/results/her_sampling.md), or with the
-        ``hyperparams``' ``replay_buffer_class``
+        ``HerReplayBuffer``'s batches under the same seed, faster (docs/results/her_sampling.md)
     :param n_envs: training envs (workers); env steps are counted over all of them
     :param threshold: stop at the first epoch whose test success rate is ``>= threshold`` (``None``: run all epochs)
     :param final_test_episodes: after training, test this many more episodes (0: none)
@@ -247,8 +243,7 @@ class RunSpec:
         from stable_baselines3 import A2C, DDPG, PPO
         from stable_baselines3.common.noise import NormalActionNoise
 
-        from sb3_aacher import AACHER
-        from sb3_aacher.common import her_buffer
+        from sb3_aacher import AACHER, FastHerReplayBuffer
         from sb3_aacher.presets import BaselinesDDPG
 
         classes: dict[str, type] = {"baselines_ddpg": BaselinesDDPG, "aacher": AACHER, "ddpg": DDPG, "ppo": PPO, "a2c": A2C}
@@ -258,10 +253,7 @@ class RunSpec:
             classes["tqc"] = TQC
         kwargs = copy.deepcopy(self.hyperparams)  # SB3 edits the nested dicts it is given
         if self.algo in OFF_POLICY:
-            name = kwargs.pop("replay_buffer_class", "FastHerReplayBuffer")
-            if name not in HER_BUFFERS:
-                raise ValueError(f"replay_buffer_class={name!r}: choose one of {', '.join(HER_BUFFERS)}")
-            kwargs["replay_buffer_class"] = getattr(her_buffer, name) if self.her else None
+            kwargs["replay_buffer_class"] = FastHerReplayBuffer if self.her else None
             if not self.her:
                 kwargs.pop("replay_buffer_kwargs", None)
         if self.action_noise is not None:

@@ -7,7 +7,7 @@ inside ``train()`` and ``enjoy()``. :func:`install` therefore
 - adds ``aacher`` (:class:`sb3_aacher.AACHER`) and ``ddpg_her`` (:class:`sb3_aacher.presets.BaselinesDDPG`) to
   ``ALGOS``, and their samplers (:mod:`sb3_aacher.zoo_hyperparams`) for ``-optimize``;
 - makes a config's ``normalize`` build :class:`~sb3_aacher.common.normalize.GoalVecNormalize` and lets its
-  ``replay_buffer_class`` name ``FastHerReplayBuffer`` or ``EnergyHerReplayBuffer``;
+  ``replay_buffer_class`` name ``FastHerReplayBuffer``;
 - gives rl-zoo3's ``train`` the parser :class:`TrainParser` (``enjoy``: :class:`EnjoyParser`), rl-zoo3's own
   arguments plus ours: ``--variant``, ``-conf`` defaulting to the shipped config, ``--num-threads`` defaulting to
   one thread. They act on the parsed arguments, never on the raw command line, so every spelling that argparse
@@ -209,8 +209,7 @@ def _argparse_with(parser: type[argparse.ArgumentParser]) -> types.ModuleType:
 
 def register_algorithms() -> None:
     """Add ``aacher`` and ``ddpg_her`` to rl-zoo3's algorithm table with their Optuna samplers, its ``normalize`` to
-    goal-aware, and the HER buffers ``FastHerReplayBuffer`` and ``EnergyHerReplayBuffer`` to the names a config's
-    ``replay_buffer_class`` may use (idempotent).
+    goal-aware, and ``FastHerReplayBuffer`` to the names a config's ``replay_buffer_class`` may use (idempotent).
 
     rl-zoo3 builds ``VecNormalize`` by name in its experiment manager; :class:`GoalVecNormalize` is the same for
     non-goal envs, and for goal envs keeps a fixed desired goal from collapsing HER's relabelled goals.
@@ -219,7 +218,7 @@ def register_algorithms() -> None:
     from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
     from rl_zoo3.utils import ALGOS
 
-    from sb3_aacher import AACHER, EnergyHerReplayBuffer, FastHerReplayBuffer
+    from sb3_aacher import AACHER, FastHerReplayBuffer
     from sb3_aacher.common.normalize import GoalVecNormalize
     from sb3_aacher.presets import BaselinesDDPG
     from sb3_aacher.zoo_hyperparams import CONVERTERS, SAMPLERS
@@ -232,7 +231,6 @@ def register_algorithms() -> None:
     rl_zoo3.exp_manager.VecNormalize = GoalVecNormalize  # type: ignore[misc, assignment]
     # rl-zoo3 evals a config's replay_buffer_class in its experiment manager's namespace
     rl_zoo3.exp_manager.FastHerReplayBuffer = FastHerReplayBuffer  # type: ignore[attr-defined]
-    rl_zoo3.exp_manager.EnergyHerReplayBuffer = EnergyHerReplayBuffer  # type: ignore[attr-defined]
 
 
 def install() -> None:

@@ -21,6 +21,7 @@ from benchmarks.reproduce.common import (  # noqa: E402
     main_guard,
     resolve_outputs,
     run_all,
+    schedule_label,
 )
 from sb3_aacher.experiment import RunSpec  # noqa: E402
 
@@ -133,12 +134,18 @@ def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
     spec_fields = {k: tuple(v) if isinstance(v, list) and k == "norm_obs_keys" else v for k, v in committed["spec"].items()}
     assert RunSpec(**spec_fields).key(committed["seed"]) == committed["key"]
     assert RunSpec(**{**spec_fields, "normalize": False}).key(committed["seed"]) != committed["key"]
-    # Under the per-step schedule every committed candidate and reference keeps its key (so its run is not repeated).
+    # Under its schedule every committed candidate and reference keeps its key (so its run is not repeated); a
+    # retired one, whose code is gone, is refused by name with the commit that has it.
+    authors = argparse.Namespace(**{**vars(args), "schedule": "authors"})
     for line in (REPRODUCE / "runs" / "beyond_fetchpush.jsonl").read_text().splitlines():
         done = json.loads(line)
-        assert beyond.build_spec(done["setting"], args).key(done["seed"]) == done["key"], done["setting"]
+        if done["setting"] in beyond.RETIRED:
+            with pytest.raises(UsageError, match=f"git checkout {beyond.RETIRED[done['setting']]}"):
+                beyond.main(["--settings", done["setting"], "--out", str(tmp_path)])
+            continue
+        schedule = authors if schedule_label(done) == "authors'" else args
+        assert beyond.build_spec(done["setting"], schedule).key(done["seed"]) == done["key"], done["setting"]
     # The authors' schedule: one target update per cycle of 40 gradient steps, Xavier init kept beside layer norm.
-    authors = argparse.Namespace(**{**vars(args), "schedule": "authors"})
     ln = beyond.build_spec("AACHER A1C1 GA B2048 UTD0.4 LN", authors)
     assert (ln.hyperparams["target_update_interval"], ln.normalize_kwargs["raw_clip_obs"]) == (40, 200.0)
     xavier_and_ln = {"net_arch": [256, 256, 256], "layer_norm": True, "weight_init": "xavier_uniform"}

@@ -9,8 +9,7 @@ episodes; a run stops at its first test with success >= 0.85 (that test's env-st
 - ``AACHER ...``: :class:`sb3_aacher.AACHER` candidates (``CANDIDATES``): the paper's setup (``zoo_configs/aacher.yml``)
   or, for ``AACHER A1C1 GA ...``, baselines' DDPG+HER with Table 3.1's GA values (``ddpg_her_ga.yml``), with the
   ensemble size, update-to-data ratio (gradient steps per env step), batch and layer norm changed; ``M2``: REDQ's
-  target, the minimum over 2 target critics drawn at each gradient step; ``EBP``: episodes replayed in proportion to
-  their trajectory energy (:class:`sb3_aacher.EnergyHerReplayBuffer`). ``--schedule`` (default ``authors``: one
+  target, the minimum over 2 target critics drawn at each gradient step. ``--schedule`` (default ``authors``: one
   target update per cycle, and the configs' other authors' options) applies to them; the rows measured before
   2026-12-18 ran ``per-step``, and keep their keys under it
 - ``DDPG+HER (rl-zoo)``: SB3 DDPG + HER with rl-zoo3's FetchPush hyperparameters (``tqc.yml``: rl-zoo3 has no DDPG
@@ -109,12 +108,6 @@ CANDIDATES: dict[str, tuple[str, dict, float]] = {
         {**A1C1, "batch_size": 2048, "learning_rate": 2e-3, "actor_learning_rate": 2e-3, "critic_learning_rate": 2e-3},
         0.4,
     ),
-    # Energy-Based Prioritization (Zhao and Tresp 2018): episodes in which the block moved are replayed more
-    "AACHER A1C1 GA B2048 UTD0.4 EBP": (
-        "ddpg_her_ga.yml",
-        {**A1C1, "batch_size": 2048, "replay_buffer_class": "EnergyHerReplayBuffer"},
-        0.4,
-    ),
     # REDQ's target (Chen et al. 2021; with HER, Hiraoka 2023): the minimum over M of the target critics, drawn per step
     "AACHER A1C2 M2 GA B2048 UTD0.4": ("ddpg_her_ga.yml", {**A1C1, "n_critics": 2, "batch_size": 2048, **MIN_OF_2}, 0.4),
     "AACHER A1C5 M2 GA B512 UTD0.4": ("ddpg_her_ga.yml", {**A1C1, "n_critics": 5, "batch_size": 512, **MIN_OF_2}, 0.4),
@@ -125,6 +118,13 @@ BEST = "AACHER A1C1 GA B2048 UTD0.4"
 REFERENCES = ("DDPG+HER (rl-zoo)", "TQC+HER (rl-zoo)")
 SAME_COMPUTE = ("AACHER A1C1 (same compute)", "DDPG+HER (same compute)", "TQC+HER (same compute)")
 SETTINGS = (*CANDIDATES, *REFERENCES, *SAME_COMPUTE)
+#: candidates measured with code that was then removed because they did not help: name -> the commit that has it.
+#: Their rows stay in the results and on the page; ``git checkout`` the commit to run them again.
+RETIRED = {
+    # Energy-Based Prioritization (Zhao and Tresp 2018): episodes replayed in proportion to the block's trajectory
+    # energy, ``EnergyHerReplayBuffer``; stayed at the floor (best 0.16) where the same setting without it reached 0.76
+    "AACHER A1C1 GA B2048 UTD0.4 EBP": "e071bd0",
+}
 
 
 def build_spec(setting: str, args: argparse.Namespace, env_id: str = DEFAULT_ENV) -> RunSpec:
@@ -185,7 +185,8 @@ def render(records: list[dict], env_floors: dict, page: Path, command: str, max_
         if not env_groups:
             continue
         rows = []
-        for (setting, targets), runs in sorted(env_groups.items(), key=lambda item: (SETTINGS.index(item[0][0]), item[0][1])):
+        order = (*SETTINGS, *RETIRED)
+        for (setting, targets), runs in sorted(env_groups.items(), key=lambda item: (order.index(item[0][0]), item[0][1])):
             steps = [steps_to_threshold(r) for r in runs]
             # A run that never reached 0.85 counts as more than its budget: the median is then a lower bound.
             median = float(np.median([s if s is not None else np.inf for s in steps]))
@@ -241,6 +242,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     out, pages = resolve_outputs(args, "beyond_fetchpush", SMOKE)
     seeds = parse_seeds(args.seeds)
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
+    for setting in set(settings) & set(RETIRED):
+        raise UsageError(
+            f"--settings {setting!r} ran with code that was removed because it did not help; "
+            f"`git checkout {RETIRED[setting]}` to run it again"
+        )
     if not settings or set(settings) - set(SETTINGS):
         raise UsageError(f"--settings {args.settings!r}: choose from {', '.join(SETTINGS)}")
     envs = [e.strip() for e in args.envs.split(",") if e.strip()]

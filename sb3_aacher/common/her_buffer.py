@@ -205,12 +205,6 @@ class FastHerReplayBuffer(HerReplayBuffer):
             self._valid = [valid]
         return self._valid[0]
 
-    def _sample_transitions(self, batch_size: int) -> np.ndarray:
-        """:return: the flat indices of ``batch_size`` transitions drawn uniformly from the valid ones"""
-        valid = self._valid_indices()
-        # What np.random.choice(valid, batch_size) draws (SB3's call), without its argument checks.
-        return valid.take(np.random.randint(0, len(valid), size=batch_size))
-
     def _compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, infos: Any) -> np.ndarray:
         assert self.env is not None, (
             "You must initialize HerReplayBuffer with a VecEnv so it can compute rewards for virtual transitions"
@@ -243,7 +237,9 @@ class FastHerReplayBuffer(HerReplayBuffer):
         :param env: Associated VecEnv to normalize the observations/rewards when sampling
         :return: Samples: the real transitions first, then the ``int(her_ratio * batch_size)`` relabelled ones
         """
-        sampled = self._sample_transitions(batch_size)
+        valid = self._valid_indices()
+        # What np.random.choice(valid, batch_size) draws (SB3's call), without its argument checks.
+        sampled = valid.take(np.random.randint(0, len(valid), size=batch_size))
         n_virtual = int(self.her_ratio * batch_size)
         n_real = batch_size - n_virtual
         virtual = sampled[:n_virtual]
@@ -287,96 +283,3 @@ class FastHerReplayBuffer(HerReplayBuffer):
             dones=to_torch(dones).reshape(-1, 1),
             rewards=to_torch(self._normalize_reward(rewards.reshape(-1, 1), env)),
         )
-
-
-class EnergyHerReplayBuffer(FastHerReplayBuffer):
-    """
-    :class:`FastHerReplayBuffer` with Energy-Based Prioritization (EBP) of its episodes.
-
-    Zhao and Tresp, "Energy-Based Hindsight Experience Prioritization", CoRL 2018 (arXiv 1810.01363). An episode is
-    replayed with a probability proportional to its trajectory energy raised to ``1 / temperature``; its steps are
-    then drawn uniformly, as before. The trajectory energy treats the achieved goal as a unit point mass (the object
-    of a Fetch task): with ``E_t = w_potential * g * (z_t - z_0) + w_linear * |ag_t - ag_{t-1}|^2 / (2 dt^2)`` for
-    the episode's achieved goals ``ag_0 .. ag_T``, it is the sum over its steps of the energy each step added,
-    ``clip(E_t - E_{t-1}, 0, clip_energy)`` (``E_0 = 0``). Episodes in which the object never moved are then hardly
-    replayed, and their hindsight goals, which the object reached by standing still, with them. If no stored
-    episode has any energy, the draw is uniform. The authors' code uses ``temperature + 0.01``, and ``clip_energy``
-    0.5 for the Fetch tasks; both defaults here are theirs, and so are ``g = 9.81`` and ``dt = 0.04`` (Fetch's step).
-
-    :param clip_energy: the most energy one step may add
-    :param temperature: the episode weights are ``energy ** (1 / temperature)``
-    :param delta_t: seconds per env step, for the velocities
-    :param w_potential: weight of the potential energy (``0`` for goals without a height, of fewer than 3 numbers)
-    :param w_linear: weight of the kinetic energy
-    :param kwargs: :class:`FastHerReplayBuffer`'s
-    :raises ValueError: for a ``clip_energy``, ``temperature`` or ``delta_t`` that is not positive, a negative weight,
-        or a potential energy asked of goals without a third coordinate
-    """
-
-    def __init__(
-        self,
-        *args: Any,
-        clip_energy: float = 0.5,
-        temperature: float = 1.0,
-        delta_t: float = 0.04,
-        w_potential: float = 1.0,
-        w_linear: float = 1.0,
-        **kwargs: Any,
-    ):
-        for name, value in {"clip_energy": clip_energy, "temperature": temperature, "delta_t": delta_t}.items():
-            if not value > 0:
-                raise ValueError(f"{name}={value!r} must be > 0")
-        if not (w_potential >= 0 and w_linear >= 0):
-            raise ValueError(f"{w_potential=} and {w_linear=} must be >= 0")
-        super().__init__(*args, **kwargs)
-        goal_size = int(np.prod(self.obs_shape["achieved_goal"]))
-        if w_potential > 0 and goal_size < 3:
-            raise ValueError(f"{w_potential=} needs a height, the achieved goal's third number; it has {goal_size}")
-        self.clip_energy = clip_energy
-        self.temperature = temperature
-        self.delta_t = delta_t
-        self.w_potential = w_potential
-        self.w_linear = w_linear
-        # every stored step holds its episode's trajectory energy
-        self.energy = np.zeros((self.buffer_size, self.n_envs), dtype=np.float64)
-
-    def _reset_caches(self) -> None:
-        super()._reset_caches()
-        self._cdf: list[tuple[np.ndarray, np.ndarray]] = []  # [(valid indices, cumulative weights)], or [] when stale
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = super().__getstate__()
-        state.pop("_cdf", None)
-        return state
-
-    def trajectory_energy(self, achieved_goals: np.ndarray) -> float:
-        """The trajectory energy of one episode's achieved goals ``ag_0 .. ag_T`` (``T + 1`` rows)."""
-        goals = achieved_goals.reshape(len(achieved_goals), -1).astype(np.float64)
-        kinetic = 0.5 * np.sum((np.diff(goals, axis=0) / self.delta_t) ** 2, axis=1)
-        energy = self.w_linear * kinetic
-        if self.w_potential > 0:
-            energy = energy + self.w_potential * 9.81 * (goals[1:, 2] - goals[0, 2])
-        added = np.diff(energy, prepend=0.0)
-        return float(np.clip(added, 0.0, self.clip_energy).sum())
-
-    def _compute_episode_length(self, env_idx: int) -> None:
-        start, end = self._current_ep_start[env_idx], self.pos
-        if end < start:
-            end += self.buffer_size
-        steps = np.arange(start, end) % self.buffer_size
-        achieved = self.observations["achieved_goal"][steps, env_idx]
-        last = self.next_observations["achieved_goal"][steps[-1:], env_idx]
-        self.energy[steps, env_idx] = self.trajectory_energy(np.concatenate((achieved, last)))
-        super()._compute_episode_length(env_idx)
-
-    def _sample_transitions(self, batch_size: int) -> np.ndarray:
-        valid = self._valid_indices()
-        if not (self._cdf and self._cdf[0][0] is valid):
-            # a step's weight is its episode's, shared by the episode's steps
-            weights = self.energy.reshape(-1)[valid] ** (1.0 / self.temperature) / self.ep_length.reshape(-1)[valid]
-            self._cdf = [(valid, np.cumsum(weights))]
-        cdf = self._cdf[0][1]
-        if not cdf[-1] > 0:
-            return super()._sample_transitions(batch_size)
-        drawn = np.searchsorted(cdf, np.random.random(batch_size) * cdf[-1], side="right")
-        return valid.take(np.minimum(drawn, len(valid) - 1))
