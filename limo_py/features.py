@@ -161,6 +161,9 @@ def affine_refine(
     # Parameter i of J is (gradient component, basis entry): (x, 1), (y, 1), (x, wx), (x, wy), (y, wx), (y, wy).
     component = np.array([0, 1, 0, 0, 1, 1])
     entry = np.array([0, 0, 1, 2, 1, 2])
+    # H[i, j] is the window sum of the gradient product (component i, component j) against monomial (entry i, entry j)
+    product = np.array([[0, 1], [1, 2]])[component[:, None], component[None, :]]  # gx gx, gx gy, gy gy
+    monomial = 3 * entry[:, None] + entry[None, :]
 
     def sample(source: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         out = cv2.remap(source, x.astype(np.float32), y.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
@@ -177,13 +180,8 @@ def affine_refine(
         residual = values[:, :, 0] - template
         residual -= residual.mean(axis=1, keepdims=True)
         gx, gy = values[:, :, 1], values[:, :, 2]
-        sums = {(0, 0): (gx * gx) @ monomials, (0, 1): (gx * gy) @ monomials, (1, 1): (gy * gy) @ monomials}
-        sums[(1, 0)] = sums[(0, 1)]
-        hessian = np.empty((len(q), 6, 6))
-        for i in range(6):
-            for j in range(6):
-                hessian[:, i, j] = sums[(component[i], component[j])][:, 3 * entry[i] + entry[j]]
-        hessian += 1e-6 * np.eye(6)
+        sums = np.stack([gx * gx, gx * gy, gy * gy]) @ monomials  # (3, N, 9)
+        hessian = sums[product, :, monomial].transpose(2, 0, 1) + 1e-6 * np.eye(6)  # (N, 6, 6)
         gradient = (np.stack([gx * residual, gy * residual]) @ basis)[component, :, entry].T  # (N, 6)
         step = -np.linalg.solve(hessian, gradient[..., None])[..., 0]
         q += step[:, :2]

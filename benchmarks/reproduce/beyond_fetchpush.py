@@ -248,10 +248,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     out, pages = resolve_outputs(args, "beyond_fetchpush", SMOKE)
     seeds = parse_seeds(args.seeds)
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
-    for setting in set(settings) & set(RETIRED):
+    retired = [setting for setting in settings if setting in RETIRED]
+    if retired:
         raise UsageError(
-            f"--settings {setting!r} ran with code that was removed because it did not help; "
-            f"`git checkout {RETIRED[setting]}` to run it again"
+            f"--settings {retired[0]!r} ran with code that was removed because it did not help; "
+            f"`git checkout {RETIRED[retired[0]]}` to run it again"
         )
     if not settings or set(settings) - set(SETTINGS):
         raise UsageError(f"--settings {args.settings!r}: choose from {', '.join(SETTINGS)}")

@@ -292,9 +292,10 @@ class FastHerReplayBuffer(HerReplayBuffer):
                 infos = [{} for _ in range(len(relabelled))]
             if self.n_steps == 1:
                 next_achieved = stacked["achieved_goal"][batch_size + n_real :]  # SB3 too passes the returned array
+                goals = new_goals
             else:
                 next_achieved = flat_achieved.take(relabelled, axis=0)
-            goals = np.tile(new_goals, (self.n_steps,) + (1,) * (new_goals.ndim - 1))
+                goals = np.tile(new_goals, (self.n_steps,) + (1,) * (new_goals.ndim - 1))
             virtual_rewards = np.asarray(self._compute_reward(next_achieved, goals, infos)).reshape(self.n_steps, -1)
             rewards[n_real:] = virtual_rewards.T
         if env is not None:
