@@ -12,7 +12,8 @@ of 10^6, ``n_sampled_goal=4``, ``future``, a fitted ``GoalVecNormalize`` passed 
   target critics.
 
 Every figure is the median over ``--rounds`` interleaved rounds, in wall-clock and in process CPU time (one torch
-thread, so CPU time is less disturbed by other jobs on the machine). Writes ``docs/results/aacher_utd.md``.
+thread, so CPU time is less disturbed by other jobs on the machine). Writes ``<out>/aacher_utd.md``
+(``runs/aacher_utd``), with ``--write-docs`` also ``docs/results/aacher_utd.md``.
 
     OMP_NUM_THREADS=1 python benchmarks/aacher_utd.py [--transitions 10000] [--rounds 5]
 """
@@ -35,7 +36,7 @@ from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_description  # noqa: E402
-from _page import write_page  # noqa: E402
+from _page import add_page_arguments, write_pages  # noqa: E402
 from her_sampling import ENV_ID, collect, load_average  # noqa: E402
 
 from sb3_aacher import AACHER, FastHerReplayBuffer  # noqa: E402
@@ -110,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--transitions", type=int, default=10_000, help="random-action env steps stored")
     parser.add_argument("--rounds", type=int, default=5, help="interleaved rounds; the median is reported")
-    parser.add_argument("--out", default="docs/results/aacher_utd.md", help="results page to write")
+    add_page_arguments(parser, "aacher_utd")
     args = parser.parse_args(argv)
     th.set_num_threads(1)
     load_before = load_average()
@@ -223,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
         f"| mean / min_subset | {mean_wall / redq_wall:.3f}x | {mean_cpu / redq_cpu:.3f}x |",
     ]
     print("\n".join(lines))
-    write_page(Path(args.out), lines[0].removeprefix("# "), "\n".join(lines[2:]))
+    write_pages(args, "aacher_utd", lines[0].removeprefix("# "), "\n".join(lines[2:]))
     return 0
 
 

@@ -4,9 +4,10 @@ default of one torch thread per process and with 2 threads (what ``aacher-demo``
 
 Each case runs ``aacher-demo`` as a whole process and times it; the busy neighbour is a separate process doing 2-thread
 matrix products for as long as the case runs. A case that runs past ``--cap`` times the quiet 1-thread time is
-stopped and reported as "> cap". Writes a markdown table to ``--page`` (docs/results/demo_threads.md) and prints it.
+stopped and reported as "> cap". Prints the table and writes it to ``<out>/demo_threads.md`` (``runs/demo_threads``),
+with ``--write-docs`` also to ``docs/results/demo_threads.md``.
 
-    python benchmarks/demo_threads.py --page docs/results/demo_threads.md
+    python benchmarks/demo_threads.py --write-docs
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_description  # noqa: E402
-from _page import write_page  # noqa: E402
+from _page import add_page_arguments, write_pages  # noqa: E402
 
 BUSY = "import torch\ntorch.set_num_threads(2)\na = torch.randn(1024, 1024)\nwhile True:\n    a = torch.tanh(a @ a)\n"
 
@@ -48,7 +49,7 @@ def run_demo(threads: int, busy: bool, timeout: float | None, extra: list[str]) 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--cap", type=float, default=4.0, help="stop a case after this many quiet 1-thread times")
-    parser.add_argument("--page", type=Path, default=None, help="markdown page to write (default: print only)")
+    add_page_arguments(parser, "demo_threads")
     parser.add_argument("demo_args", nargs="*", help="extra aacher-demo arguments after --, e.g. -- --steps 1000")
     args = parser.parse_args()
 
@@ -77,8 +78,7 @@ def main() -> None:
         ]
     )
     print(text)
-    if args.page is not None:
-        write_page(args.page, "make demo: torch threads and a busy neighbour", text)
+    write_pages(args, "demo_threads", "make demo: torch threads and a busy neighbour", text)
 
 
 if __name__ == "__main__":

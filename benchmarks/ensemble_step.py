@@ -1,9 +1,11 @@
 """Time one gradient step of SB3 DDPG, AACHER A1C1/A10C10/A20C20 and a loop-of-modules A20C20.
 
 Batch 256, 3x256 MLPs, FetchPush-sized inputs (31-d observation, 4-d action). Every figure is the median over
-interleaved rounds, reported as a ratio to SB3 DDPG measured in the same run. Writes ``docs/results/ensemble_step.md``.
+interleaved rounds, reported as a ratio to SB3 DDPG measured in the same run, on one torch
+thread unless ``--threads`` says more. Writes ``<out>/ensemble_step.md`` (``runs/ensemble_step``), with
+``--write-docs`` also ``docs/results/ensemble_step.md``.
 
-    python benchmarks/ensemble_step.py [--device cuda] [--steps 50] [--rounds 5]
+    python benchmarks/ensemble_step.py [--device cuda] [--steps 50] [--rounds 5] [--threads 1] [--write-docs]
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from torch.nn import functional as F
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_description  # noqa: E402
+from _page import add_page_arguments, write_pages  # noqa: E402
 
 from sb3_aacher import AACHER  # noqa: E402
 
@@ -129,11 +132,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--device", default="cpu", help="torch device (cpu or cuda)")
     parser.add_argument("--steps", type=int, default=30, help="gradient steps per timing")
     parser.add_argument("--rounds", type=int, default=5, help="interleaved rounds; the median is reported")
-    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own)")
-    parser.add_argument("--out", default="docs/results/ensemble_step.md", help="markdown table to write")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    add_page_arguments(parser, "ensemble_step")
     args = parser.parse_args(argv)
-    if args.threads:
-        th.set_num_threads(args.threads)
+    if args.threads < 1:
+        parser.error(f"{args.threads=} must be >= 1")
+    th.set_num_threads(args.threads)
 
     variants = build(args.device)
     for model in variants.values():
@@ -151,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         f"# One gradient step, batch {BATCH}, 3x256 MLPs, {OBS_DIM}-d observations, {ACT_DIM}-d actions",
         "",
-        f"Machine: {device_name}; device `{args.device}`; torch {th.__version__}, {th.get_num_threads()} threads.",
+        f"Machine: {device_name}; device `{args.device}`; torch {th.__version__}, {th.get_num_threads()} thread(s).",
         f"Median of {args.rounds} interleaved rounds of {args.steps} steps each.",
         "",
         "| variant | ms per step | ratio to SB3 DDPG |",
@@ -160,11 +164,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, values in times.items():
         ms = statistics.median(values) * 1e3
         lines.append(f"| {name} | {ms:.2f} | {ms / (base * 1e3):.2f}x |")
-    table = "\n".join(lines) + "\n"
-    print(table)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(table)
+    print("\n".join(lines))
+    write_pages(args, "ensemble_step", lines[0].removeprefix("# "), "\n".join(lines[2:]))
     return 0
 
 

@@ -2,9 +2,10 @@
 Raw environment speed: steps per second of every aubo_envs id beside FetchReach-v4 and FetchPush-v4, in one run.
 
 Random actions, no rendering, the registered wrappers (TimeLimit resets included). Each id runs ``--repeats`` times and
-the best run counts, as the least disturbed by other processes. Writes a markdown table (``--out``) and prints it.
+the best run counts, as the least disturbed by other processes. Prints the table and writes it to
+``<out>/env_speed.md`` (``runs/env_speed``), with ``--write-docs`` also to ``docs/results/env_speed.md``.
 
-    MUJOCO_GL=osmesa python benchmarks/env_speed.py --steps 5000 --repeats 3 --out docs/results/env_speed.md
+    MUJOCO_GL=osmesa python benchmarks/env_speed.py --steps 5000 --repeats 3 --write-docs
 """
 
 from __future__ import annotations
@@ -13,29 +14,18 @@ import argparse
 import os
 import platform
 import time
-from pathlib import Path
 
 import gymnasium as gym
 import gymnasium_robotics
 import mujoco
+from _machine import machine_description
+from _page import add_page_arguments, write_pages
 
 import aubo_envs
 
 gym.register_envs(gymnasium_robotics)
 
 REFERENCE_IDS = ("FetchReach-v4", "FetchPush-v4")
-
-
-def cpu_name() -> str:
-    """:return: the CPU model (from /proc/cpuinfo on Linux) and the number of cores the process sees"""
-    name = platform.processor() or platform.machine()
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.exists():
-        for line in cpuinfo.read_text().splitlines():
-            if line.startswith("model name"):
-                name = line.split(":", 1)[1].strip()
-                break
-    return f"{name}, {os.cpu_count()} cores"
 
 
 def steps_per_second(env_id: str, n_steps: int, seed: int = 0) -> float:
@@ -66,10 +56,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=5000, help="timed steps per run")
     parser.add_argument("--repeats", type=int, default=3, help="runs per id; the fastest counts")
-    parser.add_argument("--out", type=Path, default=Path("docs/results/env_speed.md"), help="markdown file to write")
+    add_page_arguments(parser, "env_speed")
     args = parser.parse_args()
     if args.steps < 1 or args.repeats < 1:
-        raise ValueError(f"{args.steps=} and {args.repeats=} must be at least 1")
+        parser.error(f"{args.steps=} and {args.repeats=} must be at least 1")
 
     env_ids = [*aubo_envs.ENV_IDS, *REFERENCE_IDS]
     load_before = os.getloadavg()[0]
@@ -81,7 +71,8 @@ def main() -> None:
         f"Raw `env.step` throughput with random actions, no rendering, resets included; best of {args.repeats} runs of "
         f"{args.steps} steps per id, one process, all ids in the same run.",
         "",
-        f"- machine: {cpu_name()}; load average before the run {load_before:.2f} (other processes skew the numbers)",
+        f"- machine: {machine_description()}; load average before the run {load_before:.2f} "
+        "(other processes skew the numbers)",
         f"- python {platform.python_version()}, mujoco {mujoco.__version__}, gymnasium {gym.__version__}, "
         f"gymnasium-robotics {gymnasium_robotics.__version__}",
         f"- command: `python benchmarks/env_speed.py --steps {args.steps} --repeats {args.repeats}`",
@@ -92,10 +83,8 @@ def main() -> None:
     for env_id in env_ids:
         dt = gym.make(env_id).unwrapped.dt
         lines.append(f"| {env_id} | {dt:.3f} | {best[env_id]:,.0f} | {best[env_id] / reference:.2f} |")
-    table = "\n".join(lines) + "\n"
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(table)
-    print(table)
+    print("\n".join(lines))
+    write_pages(args, "env_speed", lines[0].removeprefix("# "), "\n".join(lines[2:]))
 
 
 if __name__ == "__main__":

@@ -59,7 +59,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _cli import UsageError, parse_seeds  # noqa: E402
 from _machine import machine_description  # noqa: E402
 from _odometry import load_average  # noqa: E402
-from _page import write_page  # noqa: E402
+from _page import DOCS_RESULTS, write_page  # noqa: E402
 
 from ga_tune.config import DEFAULTS as GA_DEFAULTS  # noqa: E402
 from ga_tune.config import TuneConfig  # noqa: E402
@@ -73,8 +73,6 @@ from ga_tune.targets import get_target  # noqa: E402
 from ga_tune.tuner import RunDirectory, best_record, journal_record  # noqa: E402
 from limo_py.metrics import KITTI_LENGTHS  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-DOCS_RESULTS = ROOT / "docs" / "results"
 NAME = "ga_limo"
 PLOT = f"img/{NAME}_learning_curve.png"
 DEFAULT_TUNING = "00h:1,04h:1"

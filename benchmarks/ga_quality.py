@@ -1,7 +1,7 @@
 """ga_tune search quality: the GA at its default settings against uniform random search over the grid, at equal budget.
 
-    python benchmarks/ga_quality.py            # writes docs/results/ga_quality.md (about 15 minutes on 2 cores with TPE)
-    python benchmarks/ga_quality.py --no-tpe   # without the Optuna reference (seconds)
+    python benchmarks/ga_quality.py --write-docs  # writes docs/results/ga_quality.md (about 15 minutes on 2 cores with TPE)
+    python benchmarks/ga_quality.py --no-tpe      # without the Optuna reference (seconds), into runs/ga_quality
 
 A suite of our own mixed-type test functions over one six-gene space like a user's (two float genes with step
 0.01, two int genes, a log-scaled gene and a categorical gene), each maximised, its optimum inside the ranges:
@@ -38,13 +38,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_description  # noqa: E402
-from _page import write_page  # noqa: E402
+from _page import add_page_arguments, write_pages  # noqa: E402
 
 from ga_tune.config import PRESETS, TuneConfig  # noqa: E402
 from ga_tune.engine import GeneticAlgorithm  # noqa: E402
 from ga_tune.space import CategoricalGene, FloatGene, IntGene, LogFloatGene, SearchSpace  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 BUDGETS = (200, 500)
 CHOICES = ("adam", "sgd", "rmsprop", "adamw", "lion")
 #: penalty of each categorical choice (0: the best)
@@ -218,7 +217,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, default=20, help="seeds per method and function (default 20)")
     parser.add_argument("--no-tpe", action="store_true", help="leave out the Optuna TPE reference row")
-    parser.add_argument("--out", default=str(ROOT / "docs" / "results" / "ga_quality.md"))
+    add_page_arguments(parser, "ga_quality")
     args = parser.parse_args()
     try:
         import optuna  # noqa: F401
@@ -312,7 +311,7 @@ def main() -> None:
             f" The Optuna TPE reference has a higher median best than the GA at its defaults in {len(ahead)} of the "
             f"{len(summary)} cases" + (f" ({', '.join(ahead)})." if ahead else ".")
         )
-    write_page(Path(args.out), "ga_tune search quality: GA vs random search", "\n".join(lines))
+    write_pages(args, "ga_quality", "ga_tune search quality: GA vs random search", "\n".join(lines))
     print("\n".join(lines))
 
 

@@ -1,6 +1,7 @@
 """ga_tune benchmark: tuner overhead per evaluation, speed-up with 2 workers, GA vs random search.
 
-    python benchmarks/ga_scaling.py            # writes docs/results/ga_scaling.md and docs/img/ga_onemax_progress.png
+    python benchmarks/ga_scaling.py               # writes runs/ga_scaling/ga_scaling.md and img/ga_onemax_progress.png
+    python benchmarks/ga_scaling.py --write-docs  # ... and docs/results/ga_scaling.md, docs/results/img/
 
 1. Overhead: the same CPU-bound fitness run N times in-process and N times through the tuner (isolated worker
    processes, journal, checkpoints, 1 worker); the difference per evaluation, against the time of one real
@@ -24,6 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_description  # noqa: E402
+from _page import add_page_arguments, page_paths, write_pages  # noqa: E402
 
 from ga_tune.benchmark_functions import (  # noqa: E402
     bit_space,
@@ -42,7 +44,8 @@ from ga_tune.report import plot_progress, progress_table  # noqa: E402
 from ga_tune.targets.python import PythonFunction  # noqa: E402
 from ga_tune.tuner import start  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+#: the GA's progress on OneMax, in ``img/`` beside each page
+PLOT = "ga_onemax_progress.png"
 
 
 def tuner_run(workers: int, population: int, generations: int, out: Path) -> float:
@@ -166,7 +169,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="repeats of each timing; the best is reported")
     parser.add_argument("--workers", default="1,2", help="worker counts of the executor table (1,2,4,8 on a bigger machine)")
     parser.add_argument("--no-real", action="store_true", help="skip the real ddpg_her evaluation (a quick look)")
-    parser.add_argument("--out", default=str(ROOT / "docs" / "results" / "ga_scaling.md"))
+    add_page_arguments(parser, "ga_scaling")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as directory:
         tmp = Path(directory)
@@ -195,13 +198,14 @@ def main() -> None:
                     "cached_from": None,
                 }
             )
-    plot_progress(
-        progress_table(history),
-        ROOT / "docs" / "img" / "ga_onemax_progress.png",
-        window=30,
-        max_epochs=None,
-        title="steady-state GA, OneMax-64, population 30",
-    )
+    for page in page_paths(args, "ga_scaling"):
+        plot_progress(
+            progress_table(history),
+            page.parent / "img" / PLOT,
+            window=30,
+            max_epochs=None,
+            title="steady-state GA, OneMax-64, population 30",
+        )
 
     workers = sorted({r["worker"] for r in records})
     lines = [
@@ -257,11 +261,11 @@ def main() -> None:
         "| --- | --- | --- | --- |",
         *[f"| {n} | {g:.3f} +- {gs:.3f} | {r:.3f} +- {rs:.3f} | {w} / {args.seeds} seeds |" for n, g, gs, r, rs, w in quality],
         "",
-        "![GA progress on OneMax](../img/ga_onemax_progress.png)",
+        f"![GA progress on OneMax](img/{PLOT})",
         "",
     ]
-    Path(args.out).write_text("\n".join(lines))
     print("\n".join(lines))
+    write_pages(args, "ga_scaling", lines[0].removeprefix("# "), "\n".join(lines[2:]))
 
 
 if __name__ == "__main__":

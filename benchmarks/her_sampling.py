@@ -5,7 +5,8 @@ stored as SB3's off-policy loop stores them (terminal observations included). Ea
 with a ``GoalVecNormalize`` passed to ``sample`` (its statistics fitted to the stored observations), the two buffers
 alternating in blocks of ``--block`` calls for ``--rounds`` rounds; every call is timed on its own, and the table
 gives the min and the median per batch. Before timing, one batch of each is drawn under the same NumPy seed and
-compared. Writes ``docs/results/her_sampling.md``.
+compared. Writes ``<out>/her_sampling.md`` (``runs/her_sampling``), with ``--write-docs`` also
+``docs/results/her_sampling.md``.
 
     OMP_NUM_THREADS=1 python benchmarks/her_sampling.py [--episodes 200] [--rounds 20] [--block 50]
 """
@@ -30,7 +31,7 @@ from stable_baselines3.common.env_util import make_vec_env
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_description  # noqa: E402
-from _page import write_page  # noqa: E402
+from _page import add_page_arguments, write_pages  # noqa: E402
 
 from sb3_aacher import FastHerReplayBuffer  # noqa: E402
 from sb3_aacher.common.normalize import GoalVecNormalize  # noqa: E402
@@ -83,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--batch", type=int, default=256, help="batch size")
     parser.add_argument("--rounds", type=int, default=20, help="alternating rounds per setting")
     parser.add_argument("--block", type=int, default=50, help="sample calls per buffer and round")
-    parser.add_argument("--out", default="docs/results/her_sampling.md", help="results page to write")
+    add_page_arguments(parser, "her_sampling")
     args = parser.parse_args(argv)
     th.set_num_threads(1)
     load_before = load_average()
@@ -153,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     ]
     page = "\n".join(lines)
     print(page)
-    write_page(Path(args.out), lines[0].removeprefix("# "), "\n".join(lines[2:]))
+    write_pages(args, "her_sampling", lines[0].removeprefix("# "), "\n".join(lines[2:]))
     return 0 if identical else 1
 
 

@@ -2,10 +2,11 @@
 limo_py with its defaults, without the bundle adjustment's motion prior (``ba.motion_prior_weight=0``: the defaults
 before it), and without lidar deskewing (``depth.deskew``) or with another exposure normalisation
 (``tracking.normalise_images``), against KISS-ICP on the hard synthetic presets, per sequence and per kind of sequence
-(urban, street, highway), never one mean across kinds. Writes ``docs/results/limo_deskew.md`` (after every sequence,
-so that a cut-short run leaves what it measured).
+(urban, street, highway), never one mean across kinds. Writes ``<out>/limo_deskew.md`` (``runs/limo_deskew``; with
+``--write-docs`` also ``docs/results/limo_deskew.md``) after every sequence, so that a cut-short run leaves what it
+measured.
 
-    python benchmarks/limo_deskew.py --data /tmp/limo_deskew                          # the documented run
+    python benchmarks/limo_deskew.py --data /tmp/limo_deskew --write-docs             # the documented run
     python benchmarks/limo_deskew.py --data /tmp/limo_deskew --frames 40 --seeds 0    # a quick look
 
 limo_py runs as ``limo-run`` does (``run_sequence``), each variant once per pipeline seed, and is scored as
@@ -25,14 +26,13 @@ from pathlib import Path
 import numpy as np
 from _machine import machine_description
 from _odometry import fitting_lengths, kiss_icp_poses, load_average, odometry_errors, path_length
-from _page import write_page
+from _page import add_page_arguments, page_paths, write_page
 
 from limo_py.config import LimoConfig
 from limo_py.kitti import KittiFormatError, KittiSequence
 from limo_py.pipeline import TrackingLostError, run_sequence
 from limo_py.synth import PRESETS, SensorRig, write_sequence
 
-ROOT = Path(__file__).resolve().parent.parent
 HARD_PRESETS = ("00h", "05h", "04h", "01h")
 WORLD_SEED = 1
 #: limo_py's variants: the parameters each changes from the default LimoConfig.
@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scale", type=float, default=0.5, help="image scale (1: KITTI's 1241x376)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="limo_py pipeline seeds")
     parser.add_argument("--presets", nargs="+", default=list(HARD_PRESETS), choices=HARD_PRESETS)
-    parser.add_argument("--results", default=str(ROOT / "docs" / "results" / "limo_deskew.md"))
+    add_page_arguments(parser, "limo_deskew")
     args = parser.parse_args(argv)
     data, rig = Path(args.data), SensorRig(scale=args.scale)
     command = "python benchmarks/limo_deskew.py " + " ".join(argv if argv is not None else sys.argv[1:])
@@ -144,8 +144,9 @@ def main(argv: list[str] | None = None) -> int:
             "",
             *table,
         ]
-        write_page(Path(args.results), "limo_py: motion prior, lidar deskewing and exposure normalisation", "\n".join(lines))
-    print(f"-> {args.results}")
+        for page in page_paths(args, "limo_deskew"):
+            write_page(page, "limo_py: motion prior, lidar deskewing and exposure normalisation", "\n".join(lines))
+    print(f"-> {', '.join(map(str, page_paths(args, 'limo_deskew')))}")
     return 0
 
 

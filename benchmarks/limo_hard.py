@@ -1,8 +1,9 @@
 """
 limo_py and KISS-ICP on the hard synthetic presets (every difficulty knob on) against the clean ones, per kind of
-sequence (urban, street, highway). Writes ``docs/results/limo_hard.md``.
+sequence (urban, street, highway). Writes ``<out>/limo_hard.md`` (``runs/limo_hard``), with ``--write-docs`` also
+``docs/results/limo_hard.md``.
 
-    python benchmarks/limo_hard.py --data /tmp/limo_hard                 # the documented run (about 40 min on 2 cores)
+    python benchmarks/limo_hard.py --data /tmp/limo_hard --write-docs    # the documented run (about 40 min on 2 cores)
     python benchmarks/limo_hard.py --data /tmp/limo_hard --frames 60     # a quick look
 
 limo_py runs as ``limo-run`` does (``run_sequence`` with the default ``LimoConfig``) and is scored as ``limo-eval``
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from _machine import machine_description
 from _odometry import fitting_lengths, kiss_icp_poses, load_average, odometry_errors, path_length
-from _page import write_page
+from _page import add_page_arguments, write_pages
 
 import limo_py
 from limo_py.config import LimoConfig
@@ -79,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", default=str(ROOT / "data" / "synth_hard"), help="where the sequences are kept")
     parser.add_argument("--frames", type=int, default=300, help="frames per sequence (10 Hz)")
     parser.add_argument("--scale", type=float, default=0.5, help="image scale (1: KITTI's 1241x376)")
-    parser.add_argument("--results", default=str(ROOT / "docs" / "results" / "limo_hard.md"))
+    add_page_arguments(parser, "limo_hard")
     args = parser.parse_args(argv)
     data = Path(args.data)
     rig = SensorRig(scale=args.scale)
@@ -143,8 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
         *notes,
     ]
-    write_page(Path(args.results), "limo_py on the hard synthetic presets", "\n".join(lines))
-    print(f"-> {args.results}")
+    write_pages(args, "limo_hard", "limo_py on the hard synthetic presets", "\n".join(lines))
     return 0
 
 

@@ -1,15 +1,17 @@
 """
 limo_py against KISS-ICP on synthetic KITTI-layout sequences, and GA-tuned against default LIMO parameters on
-sequences not used in tuning. Writes ``docs/results/limo_synth.md`` and plots ``docs/img/limo_*.png``.
+sequences not used in tuning. Writes ``<out>/limo_synth.md`` (``runs/limo_synth``) and its plots ``<out>/img/limo_*.png``;
+``--write-docs`` also ``docs/results/limo_synth.md`` and ``docs/results/img/``.
 
-    python benchmarks/limo_synth.py                      # the documented run (hours on 2 cores, most of it the GA)
-    python benchmarks/limo_synth.py --frames 60 --skip-ga  # a quick look
-    python benchmarks/limo_synth.py --speed-only           # the speed table alone, printed (page unchanged)
-    python benchmarks/limo_synth.py --speed-only --write-speed  # ... and written to docs/results/limo_speed.md
+    python benchmarks/limo_synth.py --write-docs         # the documented run (hours on 2 cores, most of it the GA)
+    python benchmarks/limo_synth.py --frames 60 --skip-ga  # a quick look, into runs/limo_synth
+    python benchmarks/limo_synth.py --speed-only           # the speed table alone: runs/limo_synth/limo_speed.md
+    python benchmarks/limo_synth.py --speed-only --write-docs  # ... and docs/results/limo_speed.md
 
-The GA part runs ``ga-tune --target limo`` into ``benchmarks/runs/limo_synth_ga`` (kept in git, so that a GA longer
-than one sitting resumes where it stopped), or resumes it there: a finished run is reused, so the GA can run first on
-its own (``ga-tune resume benchmarks/runs/limo_synth_ga``, or on a cluster) and the page be written afterwards.
+The GA part runs ``ga-tune --target limo`` into ``<out>/limo_synth_ga``, with ``--write-docs`` into
+``benchmarks/runs/limo_synth_ga`` (kept in git, so that a GA longer than one sitting resumes where it stopped), or
+resumes it there: a finished run is reused, so the GA can run first on its own (``ga-tune resume
+benchmarks/runs/limo_synth_ga``, or on a cluster) and the page be written afterwards.
 
 Sequences are rendered once into ``--data`` (``data/synth`` by default, git-ignored) and reused. The page's text outside
 its generated block is hand-written and kept.
@@ -29,7 +31,7 @@ from typing import Any
 import numpy as np
 from _machine import machine_description
 from _odometry import fitting_lengths, kiss_icp_poses, load_average, odometry_errors
-from _page import write_page
+from _page import add_page_arguments, page_paths, write_pages
 
 from limo_py.config import LimoConfig
 from limo_py.kitti import KittiFormatError, KittiSequence
@@ -44,6 +46,7 @@ EVALUATION = [("00", "00", 0), ("01", "01", 1), ("04", "04", 1), ("d00", "00", 7
 TUNING = [("t01", "01", 0), ("t04", "04", 0), ("t01b", "01", 3), ("t04b", "04", 3)]
 #: pipeline (RANSAC) seeds every limo_py figure is averaged over
 PIPELINE_SEEDS = (0, 1, 2)
+#: the GA run behind the committed page (``--write-docs``)
 GA_DIR = ROOT / "benchmarks" / "runs" / "limo_synth_ga"
 
 
@@ -153,7 +156,6 @@ SPEED_VARIANTS: dict[str, dict[str, object]] = {
     "limo_py": {},
     "limo_py, adjustment on the tracking thread": {"ba.threaded": False},
 }
-SPEED_PAGE = ROOT / "docs" / "results" / "limo_speed.md"
 
 
 def speed_section(data: Path, frames: int, repeats: int, cores: str) -> list[str]:
@@ -209,10 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--speed-frames", type=int, default=40, help="frames of the full-resolution speed sequence")
     parser.add_argument("--speed-repeats", type=int, default=5, help="runs of each method, taken in turn (default 5)")
-    parser.add_argument("--speed-only", action="store_true", help="print the speed table only (the page is left as it is)")
-    parser.add_argument(
-        "--write-speed", action="store_true", help=f"with --speed-only: also write it to {SPEED_PAGE.relative_to(ROOT)}"
-    )
+    parser.add_argument("--speed-only", action="store_true", help="the speed table only, into limo_speed.md")
     parser.add_argument("--tune-frames", type=int, default=80, help="frames of each tuning sequence used by the GA")
     parser.add_argument("--population", type=int, default=16, help="GA population (default 16)")
     parser.add_argument("--generations", type=int, default=5, help="steady-state GA steps (default 5)")
@@ -222,22 +221,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rescore", type=int, default=3, help="fittest GA chromosomes re-scored over seeds (default 3)")
     parser.add_argument("--fresh-ga", action="store_true", help="delete the GA run folder instead of resuming it")
     parser.add_argument("--skip-ga", action="store_true")
-    parser.add_argument("--results", default=str(ROOT / "docs" / "results" / "limo_synth.md"))
-    parser.add_argument("--images", default=str(ROOT / "docs" / "img"))
+    add_page_arguments(parser, "limo_synth")
     args = parser.parse_args(argv)
-    data, images = Path(args.data), Path(args.images)
-    images.mkdir(parents=True, exist_ok=True)
+    data = Path(args.data)
+    # every page gets its own plots beside it
+    image_dirs = [page.parent / "img" for page in page_paths(args, "limo_synth")]
+    for images in image_dirs:
+        images.mkdir(parents=True, exist_ok=True)
     rig = SensorRig(scale=args.scale)
     cores = pin_to_two_cores()
     if args.speed_only:
         section = speed_section(data, args.speed_frames, args.speed_repeats, cores)
         print("\n".join(section))
-        if args.write_speed:
-            generated = "\n".join([f"Machine: {machine_description()}.", "", *section])
-            write_page(SPEED_PAGE, "limo_py's speed against KISS-ICP", generated)
+        generated = "\n".join([f"Machine: {machine_description()}.", "", *section])
+        write_pages(args, "limo_speed", "limo_py's speed against KISS-ICP", generated)
         return 0
-    if args.write_speed:
-        parser.error("--write-speed needs --speed-only (a full run writes the speed into the accuracy page)")
     load_before = load_average()
     started = time.time()
 
@@ -271,10 +269,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"| {name} (preset {preset}, seed {seed}) | {', '.join(f'{x:.0f}' for x in lengths)} | {label} | "
                 f"{e['t_err']:.3f} | {e['r_err']:.3f} | {e['ape']:.3f} | {seconds:.3f} |"
             )
-        plot_trajectories(
-            images / f"limo_{name}_trajectory.png", truth, {"limo_py": limo_poses, "KISS-ICP": kiss_poses}, title=name
-        )
-        plot_errors(images / f"limo_{name}_errors.png", truth, {"limo_py": limo_poses, "KISS-ICP": kiss_poses}, title=name)
+        for images in image_dirs:
+            runs = {"limo_py": limo_poses, "KISS-ICP": kiss_poses}
+            plot_trajectories(images / f"limo_{name}_trajectory.png", truth, runs, title=name)
+            plot_errors(images / f"limo_{name}_errors.png", truth, runs, title=name)
         print("\n".join(table[-2:]), flush=True)
     ratios = [results[n]["limo_py"]["t_err"] / results[n]["KISS-ICP"]["t_err"] for n, _, _ in EVALUATION]
     no_worse = sum(ratio <= 1.0 for ratio in ratios)
@@ -291,7 +289,9 @@ def main(argv: list[str] | None = None) -> int:
     ]
     lines += [
         "Plots (seed 0): "
-        + ", ".join(f"`docs/img/limo_{n}_trajectory.png`, `docs/img/limo_{n}_errors.png`" for n, _, _ in EVALUATION),
+        + ", ".join(
+            f"[{n} path](img/limo_{n}_trajectory.png), [{n} errors](img/limo_{n}_errors.png)" for n, _, _ in EVALUATION
+        ),
         "",
     ]
 
@@ -311,7 +311,8 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_ga:
         for name, preset, seed in TUNING:
             ensure_sequence(data, name, preset, seed, args.tune_frames, rig)
-        evaluations = run_ga(args, data, GA_DIR)
+        ga_dir = GA_DIR if args.write_docs else Path(args.out) / GA_DIR.name
+        evaluations = run_ga(args, data, ga_dir)
         from limo_py.ga_target import LimoFitness
 
         tuning_fitness = LimoFitness(
@@ -338,12 +339,9 @@ def main(argv: list[str] | None = None) -> int:
                 f"| {name} | {default['t_err']:.3f} | {e['t_err']:.3f} | {change:+.0f} % "
                 f"| {default['ape']:.3f} | {e['ape']:.3f} |"
             )
-            plot_errors(
-                images / f"limo_{name}_ga_errors.png",
-                r["truth"],
-                {"LIMO defaults": r["limo"], "GA-LIMO": tuned_poses},
-                title=name,
-            )
+            for images in image_dirs:
+                runs = {"LIMO defaults": r["limo"], "GA-LIMO": tuned_poses}
+                plot_errors(images / f"limo_{name}_ga_errors.png", r["truth"], runs, title=name)
             print(ga_table[-1], flush=True)
         defaults = LimoConfig().ga_parameters()
         lines += [
@@ -352,7 +350,7 @@ def main(argv: list[str] | None = None) -> int:
             f"Tuned with `ga-tune --target limo` on {', '.join(n for n, _, _ in TUNING)} (presets 01 and 04, seeds 0 and 3, "
             f"{args.tune_frames} frames each, fitness 1 / mean devkit t_err over 50 and 100 m segments), steady-state GA, "
             f"population {args.population}, {args.generations} steps of {args.pairs} pairs: {len(evaluations)} evaluations, "
-            f"each the mean over {args.seeds_per_eval} pipeline seeds (run folder `{GA_DIR.relative_to(ROOT)}`). The "
+            f"each the mean over {args.seeds_per_eval} pipeline seeds (run folder `{ga_dir}`). The "
             f"{args.rescore} fittest were re-scored over every pipeline seed on the tuning sequences and the best of them "
             "kept. Evaluated on the sequences of the accuracy table, none used in tuning.",
             f"Fitness on the tuning sequences (mean over pipeline seeds): defaults {default_fitness:.3f}, GA best "
@@ -375,8 +373,7 @@ def main(argv: list[str] | None = None) -> int:
     lines[3] = lines[3].replace("{minutes}", f"{minutes:.0f}")
     lines.append(f"Load average at the end: {load_average()}.")
     # The title is the page's; the hand-written text after the generated block is kept.
-    write_page(Path(args.results), lines[0].removeprefix("# "), "\n".join(lines[2:]))
-    print(f"-> {args.results}")
+    write_pages(args, "limo_synth", lines[0].removeprefix("# "), "\n".join(lines[2:]))
     return 0
 
 
