@@ -313,6 +313,7 @@ def main(argv: list[str] | None = None) -> int:
             ensure_sequence(data, name, preset, seed, args.tune_frames, rig)
         ga_dir = GA_DIR if args.write_docs else Path(args.out) / GA_DIR.name
         evaluations = run_ga(args, data, ga_dir)
+        shown_ga_dir = ga_dir.relative_to(ROOT) if ga_dir.is_relative_to(ROOT) else ga_dir
         from limo_py.ga_target import LimoFitness
 
         tuning_fitness = LimoFitness(
@@ -350,7 +351,7 @@ def main(argv: list[str] | None = None) -> int:
             f"Tuned with `ga-tune --target limo` on {', '.join(n for n, _, _ in TUNING)} (presets 01 and 04, seeds 0 and 3, "
             f"{args.tune_frames} frames each, fitness 1 / mean devkit t_err over 50 and 100 m segments), steady-state GA, "
             f"population {args.population}, {args.generations} steps of {args.pairs} pairs: {len(evaluations)} evaluations, "
-            f"each the mean over {args.seeds_per_eval} pipeline seeds (run folder `{ga_dir}`). The "
+            f"each the mean over {args.seeds_per_eval} pipeline seeds (run folder `{shown_ga_dir}`). The "
             f"{args.rescore} fittest were re-scored over every pipeline seed on the tuning sequences and the best of them "
             "kept. Evaluated on the sequences of the accuracy table, none used in tuning.",
             f"Fitness on the tuning sequences (mean over pipeline seeds): defaults {default_fitness:.3f}, GA best "
