@@ -1,14 +1,53 @@
-"""What the limo benchmarks share: the load line, the devkit's segment lengths that fit a path, the errors, KISS-ICP."""
+"""What the limo benchmarks share: rendered sequences, the load line, the devkit's segment lengths that fit a path, the
+errors, KISS-ICP."""
 
 from __future__ import annotations
 
+import shutil
 import time
 from pathlib import Path
 
 import numpy as np
 
-from limo_py.kitti import KittiSequence
+from limo_py.kitti import KittiFormatError, KittiSequence
 from limo_py.metrics import KITTI_LENGTHS, ape_rmse, kitti_errors
+from limo_py.synth import SensorRig, write_sequence
+
+
+def ensure_sequence(
+    data: Path,
+    preset: str,
+    *,
+    seed: int,
+    frames: int,
+    rig: SensorRig,
+    name: str | None = None,
+    rendered: list[str] | None = None,
+) -> KittiSequence:
+    """
+    The sequence ``data/sequences/<name>`` (``name`` defaults to ``preset``): rendered from ``preset`` and world
+    ``seed`` unless a complete render of the same length and image size is there (a render killed part-way is
+    rendered again).
+
+    :param rendered: where to note ``"<name> at <s> s/frame"`` for each sequence this call rendered
+    """
+    name = name or preset
+    seq_dir = data / "sequences" / name
+    if seq_dir.is_dir():
+        try:
+            sequence = KittiSequence(seq_dir)
+            if len(sequence) == frames and sequence.image_size == rig.image_size:
+                return sequence
+        except KittiFormatError:
+            pass
+        shutil.rmtree(seq_dir)
+    started = time.perf_counter()
+    write_sequence(data, preset=preset, frames=frames, seed=seed, sequence=name, rig=rig)
+    note = f"{name} at {(time.perf_counter() - started) / frames:.2f} s/frame"
+    print(f"rendered {note}", flush=True)
+    if rendered is not None:
+        rendered.append(note)
+    return KittiSequence(seq_dir)
 
 
 def load_average() -> str:

@@ -18,20 +18,19 @@ them). Sequences are rendered once into ``--data`` (world seed 1) and reused.
 from __future__ import annotations
 
 import argparse
-import shutil
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 from _machine import machine_description
-from _odometry import fitting_lengths, kiss_icp_poses, load_average, odometry_errors, path_length
+from _odometry import ensure_sequence, fitting_lengths, kiss_icp_poses, load_average, odometry_errors, path_length
 from _page import add_page_arguments, page_paths, write_page
 
 from limo_py.config import LimoConfig
-from limo_py.kitti import KittiFormatError, KittiSequence
+from limo_py.kitti import KittiSequence
 from limo_py.pipeline import TrackingLostError, run_sequence
-from limo_py.synth import PRESETS, SensorRig, write_sequence
+from limo_py.synth import PRESETS, SensorRig
 
 HARD_PRESETS = ("00h", "05h", "04h", "01h")
 WORLD_SEED = 1
@@ -43,24 +42,6 @@ VARIANTS: dict[str, dict[str, object]] = {
     "limo_py, raw images": {"tracking.normalise_images": "none"},
     "limo_py, CLAHE": {"tracking.normalise_images": "clahe"},
 }
-
-
-def ensure_sequence(data: Path, preset: str, frames: int, rig: SensorRig, rendered: list[str]) -> KittiSequence:
-    """Render ``preset`` into ``data`` unless a complete render of the same length and size is there."""
-    seq_dir = data / "sequences" / preset
-    if seq_dir.is_dir():
-        try:
-            sequence = KittiSequence(seq_dir)
-            if len(sequence) == frames and sequence.image_size == rig.image_size:
-                return sequence
-        except KittiFormatError:  # a render that was killed part-way
-            pass
-        shutil.rmtree(seq_dir)
-    started = time.perf_counter()
-    write_sequence(data, preset=preset, frames=frames, seed=WORLD_SEED, rig=rig, progress=False)
-    rendered.append(f"{preset} at {(time.perf_counter() - started) / frames:.2f} s/frame")
-    print(f"{preset}: {rendered[-1]}", flush=True)
-    return KittiSequence(seq_dir)
 
 
 def run_limo(
@@ -102,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     by_kind: dict[str, dict[str, list[float]]] = {}
     for preset in args.presets:
         kind = PRESETS[preset].kind
-        sequence = ensure_sequence(data, preset, args.frames, rig, rendered)
+        sequence = ensure_sequence(data, preset, seed=WORLD_SEED, frames=args.frames, rig=rig, rendered=rendered)
         assert sequence.poses is not None
         lengths = fitting_lengths(sequence.poses)
         rows: list[tuple[str, dict[str, float] | None, str]] = []

@@ -15,48 +15,26 @@ azimuth, as KISS-ICP's KITTI-raw loader gives them) and without. Sequences are r
 from __future__ import annotations
 
 import argparse
-import shutil
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 from _machine import machine_description
-from _odometry import fitting_lengths, kiss_icp_poses, load_average, odometry_errors, path_length
+from _odometry import ensure_sequence, fitting_lengths, kiss_icp_poses, load_average, odometry_errors, path_length
 from _page import add_page_arguments, write_pages
 
 import limo_py
 from limo_py.config import LimoConfig
-from limo_py.kitti import KittiFormatError, KittiSequence
+from limo_py.kitti import KittiSequence
 from limo_py.pipeline import TrackingLostError, run_sequence
-from limo_py.synth import PRESETS, SensorRig, write_sequence
+from limo_py.synth import PRESETS, SensorRig
 
 ROOT = Path(__file__).resolve().parent.parent
 #: (clean preset, hard presets of the same kind); seed 1 for every sequence.
 PAIRS = (("00", ("00h", "05h")), ("04", ("04h",)), ("01", ("01h",)))
 SEED = 1
 PIPELINE_SEEDS = (0, 1)
-#: the sequences this run rendered (the others were in --data already), with their time per frame
-rendered: list[str] = []
-
-
-def ensure_sequence(data: Path, preset: str, frames: int, rig: SensorRig) -> KittiSequence:
-    """Render ``preset`` into ``data`` unless a complete render of the same length and size is there."""
-    seq_dir = data / "sequences" / preset
-    if seq_dir.is_dir():
-        try:
-            sequence = KittiSequence(seq_dir)
-            if len(sequence) == frames and sequence.image_size == rig.image_size:
-                return sequence
-        except KittiFormatError:  # a render that was killed part-way
-            pass
-        shutil.rmtree(seq_dir)
-    started = time.perf_counter()
-    write_sequence(data, preset=preset, frames=frames, seed=SEED, rig=rig)
-    seconds = (time.perf_counter() - started) / frames
-    print(f"{preset}: rendered in {seconds:.2f} s/frame", flush=True)
-    rendered.append(f"{preset} at {seconds:.2f} s/frame")
-    return KittiSequence(seq_dir)
 
 
 def run_limo(sequence: KittiSequence, truth: np.ndarray, lengths: list[float]) -> tuple[dict[str, float] | None, str]:
@@ -86,6 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     rig = SensorRig(scale=args.scale)
     command = "python benchmarks/limo_hard.py " + " ".join(argv if argv is not None else sys.argv[1:])
     load_before, started = load_average(), time.time()
+    rendered: list[str] = []  # the sequences this run rendered (the others were in --data already)
     table = [
         "| kind | sequence | path (m) | segments (m) | method | t_err (%) | r_err (deg/100 m) | APE RMSE (m) |",
         "|---|---|---|---|---|---|---|---|",
@@ -96,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     for clean, hard in PAIRS:
         for preset in (clean, *hard):
             kind, family = PRESETS[preset].kind, "hard" if preset in hard else "clean"
-            sequence = ensure_sequence(data, preset, args.frames, rig)
+            sequence = ensure_sequence(data, preset, seed=SEED, frames=args.frames, rig=rig, rendered=rendered)
             truth = sequence.poses
             assert truth is not None
             lengths = fitting_lengths(truth)

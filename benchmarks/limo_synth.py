@@ -30,14 +30,14 @@ from typing import Any
 
 import numpy as np
 from _machine import machine_description
-from _odometry import fitting_lengths, kiss_icp_poses, load_average, odometry_errors
+from _odometry import ensure_sequence, fitting_lengths, kiss_icp_poses, load_average, odometry_errors
 from _page import add_page_arguments, page_paths, write_pages
 
 from limo_py.config import LimoConfig
-from limo_py.kitti import KittiFormatError, KittiSequence
+from limo_py.kitti import KittiSequence
 from limo_py.pipeline import STAGES, run_sequence
 from limo_py.plots import plot_errors, plot_trajectories
-from limo_py.synth import SensorRig, write_sequence
+from limo_py.synth import SensorRig
 
 ROOT = Path(__file__).resolve().parent.parent
 # Evaluation sequences: (name, preset, seed). Tuning uses seeds 0 and 3 of presets 01 and 04 (as GA-LIMO tuned on
@@ -48,20 +48,6 @@ TUNING = [("t01", "01", 0), ("t04", "04", 0), ("t01b", "01", 3), ("t04b", "04", 
 PIPELINE_SEEDS = (0, 1, 2)
 #: the GA run behind the committed page (``--write-docs``)
 GA_DIR = ROOT / "benchmarks" / "runs" / "limo_synth_ga"
-
-
-def ensure_sequence(data: Path, name: str, preset: str, seed: int, frames: int, rig: SensorRig) -> KittiSequence:
-    seq_dir = data / "sequences" / name
-    if seq_dir.is_dir():
-        try:
-            sequence = KittiSequence(seq_dir)
-            if len(sequence) == frames and sequence.image_size == rig.image_size:
-                return sequence
-        except KittiFormatError:  # a render that was killed part-way: render it again
-            pass
-        shutil.rmtree(seq_dir)
-    write_sequence(data, preset=preset, frames=frames, seed=seed, sequence=name, rig=rig)
-    return KittiSequence(seq_dir)
 
 
 def limo_on(sequence: KittiSequence, config: LimoConfig) -> tuple[np.ndarray, float]:
@@ -169,7 +155,7 @@ def speed_section(data: Path, frames: int, repeats: int, cores: str) -> list[str
     table = ["| sequence | " + " | ".join(methods) + " | limo_py / KISS-ICP | goal |", "|---" * (len(methods) + 3) + "|"]
     stage_notes = []
     for name, preset, seed in SPEED_SEQUENCES:
-        sequence = ensure_sequence(data, name, preset, seed, frames, SensorRig(scale=1.0))
+        sequence = ensure_sequence(data, preset, seed=seed, frames=frames, rig=SensorRig(scale=1.0), name=name)
         seconds: dict[str, list[float]] = {method: [] for method in methods}
         stages = []
         for _ in range(repeats):
@@ -256,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     ]
     results: dict[str, dict] = {}
     for name, preset, seed in EVALUATION:
-        sequence = ensure_sequence(data, name, preset, seed, args.frames, rig)
+        sequence = ensure_sequence(data, preset, seed=seed, frames=args.frames, rig=rig, name=name)
         truth = sequence.poses
         lengths = fitting_lengths(truth)
         limo_errors, limo_poses, limo_seconds = limo_seeds(sequence, LimoConfig(), lengths)
@@ -310,7 +296,7 @@ def main(argv: list[str] | None = None) -> int:
     # 4. GA-LIMO: tune on the TUNING sequences, compare on the held-out EVALUATION ones.
     if not args.skip_ga:
         for name, preset, seed in TUNING:
-            ensure_sequence(data, name, preset, seed, args.tune_frames, rig)
+            ensure_sequence(data, preset, seed=seed, frames=args.tune_frames, rig=rig, name=name)
         ga_dir = GA_DIR if args.write_docs else Path(args.out) / GA_DIR.name
         evaluations = run_ga(args, data, ga_dir)
         shown_ga_dir = ga_dir.relative_to(ROOT) if ga_dir.is_relative_to(ROOT) else ga_dir
