@@ -280,8 +280,8 @@ def plot_curves(
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     drawn = {setting: records for setting, records in groups.items() if records}
-    # Matplotlib's default cycle repeats after 10 colours; tab20 keeps up to 20 settings apart, with line styles after.
-    colours = plt.get_cmap("tab10" if len(drawn) <= 10 else "tab20").colors
+    # Ten clearly different hues (tab20's pairs of a dark and a light shade look alike), then the same hues dashed.
+    colours = plt.get_cmap("tab10").colors
     styles = ("-", "--", ":", "-.")
     for index, (setting, records) in enumerate(drawn.items()):
         steps, values = curves(records, metric)
