@@ -23,11 +23,12 @@ def ensure_sequence(
     rig: SensorRig,
     name: str | None = None,
     rendered: list[str] | None = None,
+    knobs: dict[str, object] | None = None,
 ) -> KittiSequence:
     """
     The sequence ``data/sequences/<name>`` (``name`` defaults to ``preset``): rendered from ``preset`` and world
-    ``seed`` unless a complete render of the same length and image size is there (a render killed part-way is
-    rendered again).
+    ``seed``, with the difficulty ``knobs`` changed from the preset's, unless a complete render of the same length and
+    image size is there (a render killed part-way is rendered again; give another ``name`` to other knobs).
 
     :param rendered: where to note ``"<name> at <s> s/frame"`` for each sequence this call rendered
     """
@@ -42,7 +43,7 @@ def ensure_sequence(
             pass
         shutil.rmtree(seq_dir)
     started = time.perf_counter()
-    write_sequence(data, preset=preset, frames=frames, seed=seed, sequence=name, rig=rig)
+    write_sequence(data, preset=preset, frames=frames, seed=seed, sequence=name, rig=rig, knobs=knobs)
     note = f"{name} at {(time.perf_counter() - started) / frames:.2f} s/frame"
     print(f"rendered {note}", flush=True)
     if rendered is not None:

@@ -59,3 +59,23 @@ def test_no_benchmark_defaults_to_a_committed_page() -> None:
             if "add_argument(" in line and "default=" in line and "docs" in line.split("default=", 1)[1]:
                 offenders.append(f"{script.name}:{number}")
     assert offenders == []
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--variants", "no vignetting,no such knob"], "unknown variants ['no such knob']"),
+        (["--frames", "1"], "args.frames=1"),
+    ],
+)
+def test_limo_knobs_refuses_bad_input_before_rendering(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    pytest.importorskip("open3d")
+    from benchmarks import limo_knobs
+
+    with pytest.raises(SystemExit) as stop:
+        limo_knobs.main([*argv, "--data", str(tmp_path / "data"), "--out", str(tmp_path / "out")])
+    assert stop.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "data").exists()
