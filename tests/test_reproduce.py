@@ -150,13 +150,6 @@ def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
     assert (ln.hyperparams["target_update_interval"], ln.normalize_kwargs["raw_clip_obs"]) == (40, 200.0)
     xavier_and_ln = {"net_arch": [256, 256, 256], "layer_norm": True, "weight_init": "xavier_uniform"}
     assert ln.hyperparams["policy_kwargs"] == xavier_and_ln
-    n_step = beyond.build_spec("AACHER A1C1 GA B2048 UTD0.4 N3", authors).hyperparams
-    assert "n_steps" not in n_step and n_step["replay_buffer_kwargs"] == {
-        "goal_selection_strategy": "future",
-        "n_sampled_goal": 4,
-        "n_steps": 3,
-        "gamma": n_step["gamma"],
-    }
     redq = beyond.build_spec("AACHER A1C10 M2 GA B256 UTD0.4", authors).hyperparams
     assert (redq["n_critics"], redq["target_reduction"], redq["n_target_critics"]) == (10, "min_subset", 2)
     # The same compute as the best setting: its batch, network and gradient steps, rl-zoo3's values for the rest.

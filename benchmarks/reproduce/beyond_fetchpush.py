@@ -9,8 +9,7 @@ episodes; a run stops at its first test with success >= 0.85 (that test's env-st
 - ``AACHER ...``: :class:`sb3_aacher.AACHER` candidates (``CANDIDATES``): the paper's setup (``zoo_configs/aacher.yml``)
   or, for ``AACHER A1C1 GA ...``, baselines' DDPG+HER with Table 3.1's GA values (``ddpg_her_ga.yml``), with the
   ensemble size, update-to-data ratio (gradient steps per env step), batch and layer norm changed; ``M2``: REDQ's
-  target, the minimum over 2 target critics drawn at each gradient step; ``N3``: 3-step returns from the HER buffer
-  (``FastHerReplayBuffer(n_steps=3)``). ``--schedule`` (default ``authors``: one
+  target, the minimum over 2 target critics drawn at each gradient step. ``--schedule`` (default ``authors``: one
   target update per cycle, and the configs' other authors' options) applies to them; the rows measured before
   2026-12-18 ran ``per-step``, and keep their keys under it
 - ``DDPG+HER (rl-zoo)``: SB3 DDPG + HER with rl-zoo3's FetchPush hyperparameters (``tqc.yml``: rl-zoo3 has no DDPG
@@ -109,8 +108,6 @@ CANDIDATES: dict[str, tuple[str, dict, float]] = {
         {**A1C1, "batch_size": 2048, "learning_rate": 2e-3, "actor_learning_rate": 2e-3, "critic_learning_rate": 2e-3},
         0.4,
     ),
-    # n-step returns with HER (MHER's n-step relabelling, Yang et al. 2021): 3 steps of rewards under the relabelled goal
-    "AACHER A1C1 GA B2048 UTD0.4 N3": ("ddpg_her_ga.yml", {**A1C1, "batch_size": 2048, "n_steps": 3}, 0.4),
     # REDQ's target (Chen et al. 2021; with HER, Hiraoka 2023): the minimum over M of the target critics, drawn per step
     "AACHER A1C2 M2 GA B2048 UTD0.4": ("ddpg_her_ga.yml", {**A1C1, "n_critics": 2, "batch_size": 2048, **MIN_OF_2}, 0.4),
     "AACHER A1C5 M2 GA B512 UTD0.4": ("ddpg_her_ga.yml", {**A1C1, "n_critics": 5, "batch_size": 512, **MIN_OF_2}, 0.4),
@@ -127,6 +124,8 @@ RETIRED = {
     # Energy-Based Prioritization (Zhao and Tresp 2018): episodes replayed in proportion to the block's trajectory
     # energy, ``EnergyHerReplayBuffer``; stayed at the floor (best 0.16) where the same setting without it reached 0.76
     "AACHER A1C1 GA B2048 UTD0.4 EBP": "e071bd0",
+    # 3-step returns under the relabelled goals, ``FastHerReplayBuffer(n_steps=3)``; best 0.26 where one-step reached 0.76
+    "AACHER A1C1 GA B2048 UTD0.4 N3": "46cb6da",
 }
 
 
@@ -148,9 +147,6 @@ def build_spec(setting: str, args: argparse.Namespace, env_id: str = DEFAULT_ENV
         schedule["n_batches"] = round(utd * STEPS_PER_CYCLE)
         base, normalize_kwargs = zoo_model_and_normalize(config_file, DEFAULT_ENV, args.schedule, schedule["n_batches"])
         hyperparams = {**base, **changes}
-        if "n_steps" in changes:  # the buffer's n-step returns, discounted by the model's gamma
-            n_steps = hyperparams.pop("n_steps")
-            hyperparams["replay_buffer_kwargs"] = {**base["replay_buffer_kwargs"], "n_steps": n_steps, "gamma": base["gamma"]}
         if args.schedule == "authors" and "policy_kwargs" in changes:  # keep the config's Xavier init beside the change
             hyperparams["policy_kwargs"] = {**base.get("policy_kwargs", {}), **changes["policy_kwargs"]}
         return RunSpec(algo="aacher", schedule=schedule, hyperparams=hyperparams, normalize_kwargs=normalize_kwargs, **common)

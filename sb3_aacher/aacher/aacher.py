@@ -252,16 +252,6 @@ class AACHER(SeparateLearningRatesMixin, RandomActionMixin, TD3):
         if _init_setup_model:
             self._setup_model()
 
-    def _setup_model(self) -> None:
-        super()._setup_model()
-        # an n-step buffer's returns discount by its own gamma; another than the TD target's would be silently wrong
-        n_steps, buffer_gamma = getattr(self.replay_buffer, "n_steps", 1), getattr(self.replay_buffer, "gamma", None)
-        if n_steps > 1 and buffer_gamma != self.gamma:
-            raise ValueError(
-                f"the replay buffer's {n_steps}-step returns discount by gamma={buffer_gamma}, the model by "
-                f"gamma={self.gamma}: pass replay_buffer_kwargs=dict(..., n_steps={n_steps}, gamma={self.gamma})"
-            )
-
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])

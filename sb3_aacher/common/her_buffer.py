@@ -110,15 +110,7 @@ class FastHerReplayBuffer(HerReplayBuffer):
         (``k``: a share ``k / (k + 1)`` of every batch is relabelled)
     :param goal_selection_strategy: Strategy for sampling goals for replay: ``"future"``, ``"final"`` or ``"episode"``
     :param copy_info_dict: Whether to store the info dicts and pass copies of them to ``compute_reward()`` (slower)
-    :param n_steps: n-step returns (1: none, SB3's batches). A sampled step t gets the discounted sum of the rewards of
-        steps t .. t+w-1 of its episode under its (relabelled) goal, the next observation of step t+w-1 and the
-        discount ``gamma ** w`` (``discounts``, which SB3's and AACHER's TD targets use), where w is ``n_steps``, or
-        the steps left in the episode where fewer; ``dones`` is that of step t+w-1. This is SB3's
-        ``NStepReplayBuffer`` for HER, MHER's n-step relabelling (Yang et al., "Bias-reduced Multi-step Hindsight
-        Experience Replay", 2021, arXiv 2102.12962), with the off-policy bias of the exploring policy's steps
-    :param gamma: the discount of the n-step returns, the model's ``gamma``; needed when ``n_steps > 1``
-    :raises ValueError: for an unknown ``goal_selection_strategy``, a negative ``n_sampled_goal``, an ``n_steps``
-        below 1, or ``n_steps > 1`` without a ``gamma`` in ``(0, 1]``
+    :raises ValueError: for an unknown ``goal_selection_strategy`` or a negative ``n_sampled_goal``
     """
 
     def __init__(
@@ -134,19 +126,11 @@ class FastHerReplayBuffer(HerReplayBuffer):
         n_sampled_goal: int = 4,
         goal_selection_strategy: GoalSelectionStrategy | str = "future",
         copy_info_dict: bool = False,
-        n_steps: int = 1,
-        gamma: float | None = None,
     ):
         # Checked before the (large) arrays are allocated; SB3 raises a bare KeyError or nothing.
         strategy = _goal_strategy(goal_selection_strategy)
         if not n_sampled_goal >= 0:
             raise ValueError(f"n_sampled_goal must be at least 0, got {n_sampled_goal!r}")
-        if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1:
-            raise ValueError(f"{n_steps=} must be an integer >= 1")
-        if n_steps > 1 and not (gamma is not None and 0.0 < gamma <= 1.0):
-            raise ValueError(f"n-step returns ({n_steps=}) need the model's discount: gamma in (0, 1], got {gamma=}")
-        self.n_steps = n_steps
-        self.gamma = gamma
         # HerReplayBuffer.__init__'s attributes, but the info dicts only when they are stored: SB3 builds one empty dict
         # per slot either way (a million dicts: seconds to build, and to pickle with every save_replay_buffer).
         DictReplayBuffer.__init__(
@@ -185,7 +169,6 @@ class FastHerReplayBuffer(HerReplayBuffer):
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        state = {"n_steps": 1, "gamma": None, **state}  # pickled before n-step returns existed: without them
         super().__setstate__(state)
         self._reset_caches()
 
@@ -261,9 +244,6 @@ class FastHerReplayBuffer(HerReplayBuffer):
         n_real = batch_size - n_virtual
         virtual = sampled[:n_virtual]
         order = np.concatenate((sampled[n_virtual:], virtual))  # SB3 returns the real ones first
-        # the steps each row's return covers (its own first), and the number of them: order and 1 without n-step
-        steps, window = self._return_steps(order)
-        last = steps[np.arange(batch_size), window - 1]
 
         # Observation and next observation of a key in one array: one gather each, one normalisation for both.
         stacked: dict[str, np.ndarray] = {}
@@ -274,61 +254,32 @@ class FastHerReplayBuffer(HerReplayBuffer):
                 dtype = np.promote_types(dtype, self.next_observations["achieved_goal"].dtype)
             both = np.empty((2 * batch_size, *shape), dtype=dtype)
             obs.reshape(-1, *shape).take(order, axis=0, out=both[:batch_size], mode="clip")
-            self.next_observations[key].reshape(-1, *shape).take(last, axis=0, out=both[batch_size:], mode="clip")
+            self.next_observations[key].reshape(-1, *shape).take(order, axis=0, out=both[batch_size:], mode="clip")
             stacked[key] = both
 
-        rewards = self.rewards.reshape(-1).take(steps)  # (batch, n_steps): the stored rewards, under the real goals
+        rewards = self.rewards.reshape(-1).take(order)
         if n_virtual > 0:
             achieved = self.next_observations["achieved_goal"]
-            flat_achieved = achieved.reshape(-1, *achieved.shape[2:])
-            new_goals = flat_achieved.take(self._sample_goal_indices(virtual), axis=0)
+            new_goals = achieved.reshape(-1, *achieved.shape[2:]).take(self._sample_goal_indices(virtual), axis=0)
             # The next observation keeps the new goal too; r_t compares the *next* achieved goal with it.
             stacked["desired_goal"][n_real:batch_size] = new_goals
             stacked["desired_goal"][batch_size + n_real :] = new_goals
-            relabelled = steps[n_real:].T.reshape(-1)  # step by step, so that step 0 is the first n_virtual rows
             if self.copy_info_dict:
-                infos = copy.deepcopy(self.infos.reshape(-1)[relabelled])
+                infos = copy.deepcopy(self.infos.reshape(-1)[virtual])
             else:
-                infos = [{} for _ in range(len(relabelled))]
-            if self.n_steps == 1:
-                next_achieved = stacked["achieved_goal"][batch_size + n_real :]  # SB3 too passes the returned array
-                goals = new_goals
-            else:
-                next_achieved = flat_achieved.take(relabelled, axis=0)
-                goals = np.tile(new_goals, (self.n_steps,) + (1,) * (new_goals.ndim - 1))
-            virtual_rewards = np.asarray(self._compute_reward(next_achieved, goals, infos)).reshape(self.n_steps, -1)
-            rewards[n_real:] = virtual_rewards.T
+                infos = [{} for _ in range(n_virtual)]
+            next_achieved = stacked["achieved_goal"][batch_size + n_real :]  # SB3 too passes the returned array
+            rewards[n_real:] = np.asarray(self._compute_reward(next_achieved, new_goals, infos)).reshape(-1)
         if env is not None:
             stacked = _normalize_in_place(env, stacked)
 
         to_torch = th.from_numpy if self.device.type == "cpu" else partial(th.as_tensor, device=self.device)
         tensors = {key: to_torch(value) for key, value in stacked.items()}
-        dones = self.dones.reshape(-1).take(last) * (1 - self.timeouts.reshape(-1).take(last))
-        rewards = self._normalize_reward(rewards, env)
-        discounts = None
-        if self.n_steps > 1:  # sum_k gamma^k r_{t+k} over the window, and gamma^w for the bootstrap
-            powers = self.gamma ** np.arange(self.n_steps, dtype=np.float32)
-            in_window = np.arange(self.n_steps) < window[:, None]
-            rewards = (rewards * powers * in_window).sum(axis=1, keepdims=True).astype(np.float32)
-            discounts = to_torch((self.gamma**window).astype(np.float32).reshape(-1, 1))
+        dones = self.dones.reshape(-1).take(order) * (1 - self.timeouts.reshape(-1).take(order))
         return DictReplayBufferSamples(
             observations={key: value[:batch_size] for key, value in tensors.items()},
             actions=to_torch(self.actions.reshape(-1, *self.actions.shape[2:]).take(order, axis=0)),
             next_observations={key: value[batch_size:] for key, value in tensors.items()},
             dones=to_torch(dones).reshape(-1, 1),
-            rewards=to_torch(rewards.reshape(-1, 1)),
-            discounts=discounts,
+            rewards=to_torch(self._normalize_reward(rewards.reshape(-1, 1), env)),
         )
-
-    def _return_steps(self, flat_indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:return: ``(steps, window)``: the flat indices of each row's next ``n_steps`` steps in its episode,
-        (B, n_steps), repeating the episode's last step past its end, and the window, (B,): ``n_steps``, or the steps
-        left in the episode where fewer (only an episode's last step can be done, so none ends a window earlier)"""
-        if self.n_steps == 1:
-            return flat_indices[:, None], np.ones(len(flat_indices), dtype=np.int64)
-        batch_indices, env_indices = np.divmod(flat_indices, self.n_envs)
-        ep_start = self.ep_start.reshape(-1).take(flat_indices)
-        remaining = self.ep_length.reshape(-1).take(flat_indices) - (batch_indices - ep_start) % self.buffer_size
-        ahead = np.minimum(np.arange(self.n_steps), remaining[:, None] - 1)  # stay within the episode
-        steps = ((batch_indices[:, None] + ahead) % self.buffer_size) * self.n_envs + env_indices[:, None]
-        return steps, np.minimum(remaining, self.n_steps)

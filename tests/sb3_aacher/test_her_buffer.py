@@ -134,7 +134,7 @@ def test_unknown_strategy_and_negative_n_sampled_goal_are_refused(venv):
 def test_built_as_sb3s_buffer_but_without_a_dict_per_slot_unless_infos_are_stored(venv, copy_info_dict):
     ours = make(FastHerReplayBuffer, venv, copy_info_dict=copy_info_dict)
     sb3 = make(HerReplayBuffer, venv, copy_info_dict=copy_info_dict)
-    assert set(vars(ours)) == set(vars(sb3)) | {"_valid", "_reward_source", "_reward_fn", "n_steps", "gamma"}
+    assert set(vars(ours)) == set(vars(sb3)) | {"_valid", "_reward_source", "_reward_fn"}
     for name, theirs in vars(sb3).items():
         mine = getattr(ours, name)
         if name == "infos":
@@ -340,89 +340,3 @@ def test_checkpoint_round_trip_keeps_the_buffer(venv, tmp_path):
     updates = other._n_updates
     other.learn(20, reset_num_timesteps=False)  # trains on the loaded buffer, its env set again
     assert other._n_updates > updates
-
-
-def test_n_step_returns_by_hand_across_episode_ends_and_overwriting():
-    # Episodes of 13 and 20 steps in a buffer of 2 x 60 rows, overwritten: windows end at the episodes' ends and wrap
-    venv = DummyVecEnv([lambda: gym.make(ENV_ID, max_episode_steps=13), lambda: gym.make(ENV_ID, max_episode_steps=20)])
-    transitions, labels = collect(venv, 200, seed=2)
-    n, gamma = 4, 0.9
-    buffer = make(FastHerReplayBuffer, venv, size=120, n_steps=n, gamma=gamma)
-    fill([buffer], transitions)
-    by_action, next_obs, next_goal, lengths = {}, {}, {}, {}
-    for (_, following, action, *_), label in zip(transitions, labels):
-        for i, (env, episode, step) in enumerate(label):
-            by_action[action[i].tobytes()] = (env, episode, step)  # random actions: unique
-            next_obs[env, episode, step] = following["observation"][i]
-            next_goal[env, episode, step] = following["achieved_goal"][i]
-            lengths[env, episode] = max(lengths.get((env, episode), 0), step + 1)
-    compute_reward = venv.envs[0].unwrapped.compute_reward
-    windows = set()
-    for batch in batches(buffer, 10):
-        assert batch.discounts is not None and batch.discounts.shape == (BATCH, 1)
-        for row in range(BATCH):
-            env, episode, step = by_action[batch.actions[row].numpy().tobytes()]
-            goal = batch.observations["desired_goal"][row].numpy()
-            window = min(n, lengths[env, episode] - step)
-            windows.add(window)
-            rewards = [compute_reward(next_goal[env, episode, step + k], goal, {}) for k in range(window)]
-            expected = sum(gamma**k * r for k, r in enumerate(rewards))
-            assert float(batch.rewards[row, 0]) == pytest.approx(expected, abs=1e-5)
-            assert float(batch.discounts[row, 0]) == pytest.approx(gamma**window)
-            end = next_obs[env, episode, step + window - 1]
-            np.testing.assert_array_equal(batch.next_observations["observation"][row].numpy(), end)
-            th.testing.assert_close(batch.next_observations["desired_goal"][row], batch.observations["desired_goal"][row])
-        assert float(batch.dones.max()) == 0.0  # truncations only
-    assert windows == {1, 2, 3, 4}  # full windows and windows cut by the episodes' ends
-    assert buffer.full
-
-
-def test_n_step_terminal_last_step_is_done_and_bad_arguments_are_refused(venv):
-    single = make_vec_env(ENV_ID, n_envs=1, seed=0)
-    buffer = make(FastHerReplayBuffer, single, n_steps=3, gamma=0.5)
-    obs = single.reset()
-    for step in range(5):  # one episode of 5 steps that terminates (no TimeLimit.truncated): its end is done
-        following, _, _, _ = single.step(np.zeros((1, 4), dtype=np.float32))
-        buffer.add(obs, following, np.full((1, 4), step / 10, dtype=np.float32), np.array([-1.0]), np.array([step == 4]), [{}])
-        obs = following
-    np.random.seed(0)
-    batch = buffer.sample(400)
-    first = np.round(batch.actions[:, 0].numpy() * 10).astype(int)
-    window = np.minimum(3, 5 - first)
-    np.testing.assert_array_equal(batch.dones[:, 0].numpy(), (first + window - 1 == 4).astype(np.float32))
-    np.testing.assert_allclose(batch.discounts[:, 0].numpy(), 0.5**window)
-    real = np.arange(400) < 400 - int(0.8 * 400)  # the stored reward -1 under the real goal at every step
-    np.testing.assert_allclose(batch.rewards[real, 0].numpy(), -(1 - 0.5 ** window[real]) / (1 - 0.5))
-    for kwargs, match in [
-        (dict(n_steps=0), "n_steps=0 must be an integer >= 1"),
-        (dict(n_steps=3), "need the model's discount"),
-        (dict(n_steps=3, gamma=1.5), "gamma in"),
-    ]:
-        with pytest.raises(ValueError, match=match):
-            make(FastHerReplayBuffer, single, **kwargs)
-
-
-def test_a_buffer_pickled_before_n_step_returns_loads_without_them(venv, data):
-    buffer = make(FastHerReplayBuffer, venv)
-    fill([buffer], data[0][:120])
-    state = buffer.__getstate__()
-    del state["n_steps"], state["gamma"]
-    old = FastHerReplayBuffer.__new__(FastHerReplayBuffer)
-    old.__setstate__(state)
-    old.set_env(venv)
-    assert (old.n_steps, old.gamma) == (1, None)
-    a, b = batches(buffer, 1)[0], batches(old, 1)[0]
-    assert th.equal(a.rewards, b.rewards) and b.discounts is None
-
-
-@pytest.mark.parametrize("cls", [AACHER, DDPG, SAC])
-def test_n_step_training_and_aacher_refuses_another_gamma(cls):
-    venv = GoalVecNormalize(make_vec_env(ENV_ID, n_envs=2, seed=0), norm_obs=True, norm_reward=False, clip_obs=5.0)
-    kwargs = {**config(), "gamma": 0.95, "replay_buffer_kwargs": dict(n_sampled_goal=4, n_steps=3, gamma=0.95)}
-    model = cls("MultiInputPolicy", venv, **kwargs, policy_kwargs=dict(net_arch=[32, 32]))
-    model.learn(3 * HORIZON)
-    assert model.replay_buffer.n_steps == 3 and model._n_updates > 0
-    if cls is AACHER:
-        kwargs["replay_buffer_kwargs"] = dict(n_steps=3, gamma=0.9)
-        with pytest.raises(ValueError, match="gamma=0.95"):
-            AACHER("MultiInputPolicy", venv, **kwargs)
