@@ -15,7 +15,6 @@ runs again; sequences are rendered once into ``--data`` and reused.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -25,11 +24,18 @@ from _machine import machine_description
 from _odometry import ensure_sequence, fitting_lengths, kiss_icp_poses, load_average, odometry_errors, path_length
 from _page import add_page_arguments, write_pages
 
+from ga_tune.journal import Journal, RecordKeys
 from limo_py.config import LimoConfig
+from limo_py.kitti import KittiSequence
 from limo_py.pipeline import TrackingLostError, run_sequence
 from limo_py.synth import PRESETS, SensorRig
 
 NAME = "limo_knobs"
+#: a journal line: the run's key and its errors (null where limo_py lost tracking)
+RECORD_KEYS: RecordKeys = {
+    "key": (lambda v: isinstance(v, str) and v.count("|") == 4, "a 'sequence|frames|scale|method|seed' string"),
+    "result": (lambda v: v is None or isinstance(v, dict), "a mapping or null"),
+}
 HARD_PRESETS = ("00h", "05h", "04h", "01h")
 WORLD_SEED = 1
 #: the variants: the knobs each turns off (to the clean presets' values); "all knobs on" is the hard preset itself
@@ -53,7 +59,7 @@ def sequence_name(preset: str, variant: str) -> str:
     return preset if variant == "all knobs on" else f"{preset}_{variant.replace(' ', '_')}"
 
 
-def measure(sequence, method: str, seed: int) -> dict[str, float] | None:
+def measure(sequence: KittiSequence, method: str, seed: int) -> dict[str, float] | None:
     """One run of ``method`` (``limo_py`` with pipeline ``seed``, or ``KISS-ICP``): its errors and path ratio, or
     ``None`` where limo_py lost tracking."""
     truth = sequence.poses
@@ -90,12 +96,10 @@ def main(argv: list[str] | None = None) -> int:
     variants = ["all knobs on", *[v for v in args.variants if v != "all knobs on"]]
     data, rig, out = Path(args.data), SensorRig(scale=args.scale), Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    journal = out / f"{NAME}.jsonl"
-    done = {}
-    if journal.exists():
-        for line in journal.read_text().splitlines():
-            record = json.loads(line)
-            done[record["key"]] = record["result"]
+    # the project's journal: a line torn by a kill is skipped and cut before the next append
+    journal = Journal(out / f"{NAME}.jsonl", record_keys=RECORD_KEYS, repair=f"an editor (the journal is {NAME}.jsonl)")
+    done = {record["key"]: record["result"] for record in journal.records()}
+    journal.drop_torn_tail()
     command = "python benchmarks/limo_knobs.py " + " ".join(argv if argv is not None else sys.argv[1:])
     load_before, started, rendered = load_average(), time.time(), []
     table = [
@@ -119,8 +123,7 @@ def main(argv: list[str] | None = None) -> int:
                     key = f"{name}|{args.frames}|{args.scale}|{method}|{seed}"
                     if key not in done:
                         done[key] = measure(sequence, method, seed)
-                        with journal.open("a") as f:
-                            f.write(json.dumps({"key": key, "result": done[key]}) + "\n")
+                        journal.append({"key": key, "result": done[key]})
                     runs.append(done[key])
                 if any(run is None for run in runs):
                     cells = "tracking lost | | | | "
