@@ -51,7 +51,8 @@ from ga_tune.errors import ConfigError
 if TYPE_CHECKING:
     from ga_tune.space import SearchSpace
 
-Params = Mapping[str, float | int]
+#: one candidate's gene values: numbers, or a categorical gene's YAML scalar (``relu``, ``true``, ``null``)
+Params = Mapping[str, Any]
 
 
 @runtime_checkable
