@@ -31,10 +31,9 @@ as one mean across kinds.
 
 The defaults: tune on ``00h:1`` (urban) and ``04h:1`` (street), hold out ``00h:2`` and ``05h:2`` (urban), ``04h:2``
 (street) and ``01h:2`` (highway), 300 frames at half KITTI resolution; 40 evaluations per method and search seed
-(the population of 20 and 5 iterations of 4 children), search seeds 0 and 1, pipeline seeds 0 and 1. One tuning
-evaluation (two sequences of 300 frames) took 99 s on the 2-core development machine at load average 5-6, so the
-searches take at most about 4.4 core-hours, the 60 check runs 0.8 and the six renders 0.5 (about 3 hours with 2
-workers).
+(the population of 20 and 5 iterations of 4 children), search seeds 0 and 1, pipeline seeds 0 and 1. On the 2-core
+development machine beside other jobs (load average 5), the journals' wall times add up to 2.1 worker-hours for the
+160 tuning evaluations and 0.4 for the 60 check runs; the six renders took about half an hour.
 """
 
 from __future__ import annotations
