@@ -28,7 +28,7 @@ def ensure_sequence(
     """
     The sequence ``data/sequences/<name>`` (``name`` defaults to ``preset``): rendered from ``preset`` and world
     ``seed``, with the difficulty ``knobs`` changed from the preset's, unless a complete render of the same length and
-    image size is there (a render killed part-way is rendered again; give another ``name`` to other knobs).
+    image size, with its poses, is there (a render killed part-way is rendered again; give another ``name`` to other knobs).
 
     :param rendered: where to note ``"<name> at <s> s/frame"`` for each sequence this call rendered
     """
@@ -37,7 +37,8 @@ def ensure_sequence(
     if seq_dir.is_dir():
         try:
             sequence = KittiSequence(seq_dir)
-            if len(sequence) == frames and sequence.image_size == rig.image_size:
+            # a render writes its true poses; a folder without them is not one of ours
+            if len(sequence) == frames and sequence.image_size == rig.image_size and sequence.poses is not None:
                 return sequence
         except KittiFormatError:
             pass

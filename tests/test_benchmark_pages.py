@@ -64,6 +64,27 @@ def test_no_benchmark_defaults_to_a_committed_page() -> None:
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
+        (["--world-seeds", "one"], "--world-seeds 'one': use a list"),
+        (["--world-seeds", "1,1"], "--world-seeds '1,1'"),
+        (["--frames", "1"], "--frames 1: a sequence needs at least 2 frames"),
+    ],
+)
+def test_limo_hard_refuses_bad_input_before_rendering(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    pytest.importorskip("open3d")
+    from benchmarks import limo_hard
+
+    with pytest.raises(SystemExit) as stop:
+        limo_hard.main([*argv, "--data", str(tmp_path / "data"), "--out", str(tmp_path / "out")])
+    assert stop.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "data").exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
         (["--variants", "no vignetting,no such knob"], "unknown variants ['no such knob']"),
         (["--frames", "1"], "args.frames=1"),
     ],
