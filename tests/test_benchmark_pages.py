@@ -4,6 +4,7 @@ hand-written text around its generated block stays."""
 from __future__ import annotations
 
 import argparse
+import importlib
 from pathlib import Path
 
 import pytest
@@ -62,41 +63,23 @@ def test_no_benchmark_defaults_to_a_committed_page() -> None:
 
 
 @pytest.mark.parametrize(
-    ("argv", "message"),
+    ("script", "argv", "message"),
     [
-        (["--world-seeds", "one"], "--world-seeds 'one': use a list"),
-        (["--world-seeds", "1,1"], "--world-seeds '1,1'"),
-        (["--frames", "1"], "--frames 1: a sequence needs at least 2 frames"),
+        ("limo_hard", ["--world-seeds", "one"], "--world-seeds 'one': use a list"),
+        ("limo_hard", ["--world-seeds", "1,1"], "--world-seeds '1,1'"),
+        ("limo_hard", ["--frames", "1"], "--frames 1: a sequence needs at least 2 frames"),
+        ("limo_knobs", ["--variants", "no vignetting,no such knob"], "unknown variants ['no such knob']"),
+        ("limo_knobs", ["--frames", "1"], "args.frames=1"),
     ],
 )
-def test_limo_hard_refuses_bad_input_before_rendering(
-    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture
+def test_limo_benchmarks_refuse_bad_input_before_rendering(
+    script: str, argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
     pytest.importorskip("open3d")
-    from benchmarks import limo_hard
+    module = importlib.import_module(f"benchmarks.{script}")
 
     with pytest.raises(SystemExit) as stop:
-        limo_hard.main([*argv, "--data", str(tmp_path / "data"), "--out", str(tmp_path / "out")])
-    assert stop.value.code == 2
-    assert message in capsys.readouterr().err
-    assert not (tmp_path / "data").exists()
-
-
-@pytest.mark.parametrize(
-    ("argv", "message"),
-    [
-        (["--variants", "no vignetting,no such knob"], "unknown variants ['no such knob']"),
-        (["--frames", "1"], "args.frames=1"),
-    ],
-)
-def test_limo_knobs_refuses_bad_input_before_rendering(
-    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture
-) -> None:
-    pytest.importorskip("open3d")
-    from benchmarks import limo_knobs
-
-    with pytest.raises(SystemExit) as stop:
-        limo_knobs.main([*argv, "--data", str(tmp_path / "data"), "--out", str(tmp_path / "out")])
+        module.main([*argv, "--data", str(tmp_path / "data"), "--out", str(tmp_path / "out")])
     assert stop.value.code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "data").exists()
