@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from itertools import product
 from pathlib import Path
 
 import numpy as np
@@ -93,45 +94,44 @@ def main(argv: list[str] | None = None) -> int:
     notes: list[str] = []
     # t_err by kind, "clean" or "hard", and method, over the sequences of the kind and the world seeds
     t_errs: dict[str, dict[str, dict[str, list[float]]]] = {}
-    for world_seed in world_seeds:
-        for clean, hard in PAIRS:
-            for preset in (clean, *hard):
-                kind, family = PRESETS[preset].kind, "hard" if preset in hard else "clean"
-                name = f"{preset}_s{world_seed}"
-                sequence = ensure_sequence(
-                    data, preset, seed=world_seed, frames=args.frames, rig=rig, name=name, rendered=rendered
+    for world_seed, (clean, hard) in product(world_seeds, PAIRS):
+        for preset in (clean, *hard):
+            kind, family = PRESETS[preset].kind, "hard" if preset in hard else "clean"
+            name = f"{preset}_s{world_seed}"
+            sequence = ensure_sequence(
+                data, preset, seed=world_seed, frames=args.frames, rig=rig, name=name, rendered=rendered
+            )
+            truth = sequence.poses
+            assert truth is not None
+            lengths = fitting_lengths(truth)
+            if not lengths:
+                path = path_length(truth)
+                parser.error(f"--frames {args.frames}: {name}'s path is {path:.0f} m, shorter than any segment; give more")
+            limo, note = run_limo(sequence, truth, lengths)
+            notes.append(f"- {name} limo_py: {note}")
+            rows: list[tuple[str, dict[str, float] | None]] = [("limo_py", limo)]
+            for deskew in (False, True) if family == "hard" else (False,):
+                label = f"KISS-ICP ({'deskew' if deskew else 'no deskew'})"
+                rows.append((label, odometry_errors(truth, kiss_icp_poses(sequence, deskew=deskew)[0], lengths)))
+            segments = ", ".join(f"{x:.0f}" for x in lengths)
+            for label, e in rows:
+                cells = "tracking lost | | " if e is None else f"{e['t_err']:.3f} | {e['r_err']:.3f} | {e['ape']:.3f}"
+                table.append(
+                    f"| {kind} | {preset} ({family}) | {world_seed} | {path_length(truth):.0f} | {segments} | {label} "
+                    f"| {cells} |"
                 )
-                truth = sequence.poses
-                assert truth is not None
-                lengths = fitting_lengths(truth)
-                if not lengths:
-                    path = path_length(truth)
-                    parser.error(f"--frames {args.frames}: {name}'s path is {path:.0f} m, shorter than any segment; give more")
-                limo, note = run_limo(sequence, truth, lengths)
-                notes.append(f"- {name} limo_py: {note}")
-                rows: list[tuple[str, dict[str, float] | None]] = [("limo_py", limo)]
-                for deskew in (False, True) if family == "hard" else (False,):
-                    label = f"KISS-ICP ({'deskew' if deskew else 'no deskew'})"
-                    rows.append((label, odometry_errors(truth, kiss_icp_poses(sequence, deskew=deskew)[0], lengths)))
-                segments = ", ".join(f"{x:.0f}" for x in lengths)
-                for label, e in rows:
-                    cells = "tracking lost | | " if e is None else f"{e['t_err']:.3f} | {e['r_err']:.3f} | {e['ape']:.3f}"
-                    table.append(
-                        f"| {kind} | {preset} ({family}) | {world_seed} | {path_length(truth):.0f} | {segments} | {label} "
-                        f"| {cells} |"
-                    )
-                    if e is not None:
-                        t_errs.setdefault(kind, {}).setdefault(family, {}).setdefault(label, []).append(e["t_err"])
-                if family == "hard":
-                    kiss = dict(rows)[KISS_REFERENCE]
-                    assert kiss is not None  # KISS-ICP always returns poses
-                    ok = limo is not None and limo["t_err"] <= kiss["t_err"]
-                    verdict = "reported only" if kind == REPORTED_ONLY else ("met" if ok else "not met")
-                    if kind != REPORTED_ONLY:
-                        required, met = required + 1, met + ok
-                    limo_cell = "tracking lost" if limo is None else f"{limo['t_err']:.3f}"
-                    goal.append(f"| {preset} | {world_seed} | {kind} | {limo_cell} | {kiss['t_err']:.3f} | {verdict} |")
-                print("\n".join(table[-len(rows) :]), flush=True)
+                if e is not None:
+                    t_errs.setdefault(kind, {}).setdefault(family, {}).setdefault(label, []).append(e["t_err"])
+            if family == "hard":
+                kiss = dict(rows)[KISS_REFERENCE]
+                assert kiss is not None  # KISS-ICP always returns poses
+                ok = limo is not None and limo["t_err"] <= kiss["t_err"]
+                verdict = "reported only" if kind == REPORTED_ONLY else ("met" if ok else "not met")
+                if kind != REPORTED_ONLY:
+                    required, met = required + 1, met + ok
+                limo_cell = "tracking lost" if limo is None else f"{limo['t_err']:.3f}"
+                goal.append(f"| {preset} | {world_seed} | {kind} | {limo_cell} | {kiss['t_err']:.3f} | {verdict} |")
+            print("\n".join(table[-len(rows) :]), flush=True)
     summary = ["| kind | method | clean t_err (%) | hard t_err (%) | hard / clean |", "|---|---|---|---|---|"]
     for kind, families in t_errs.items():
         for label, hard_values in families.get("hard", {}).items():
