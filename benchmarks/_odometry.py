@@ -1,8 +1,12 @@
-"""What the limo benchmarks share: rendered sequences, the load line, the devkit's segment lengths that fit a path, the
-errors, KISS-ICP."""
+"""What the limo benchmarks share: rendered sequences, their true calibration, the load line, the devkit's segment lengths
+that fit a path, the errors, KISS-ICP."""
 
 from __future__ import annotations
 
+import argparse
+import copy
+import dataclasses
+import json
 import shutil
 import time
 from pathlib import Path
@@ -12,6 +16,7 @@ import numpy as np
 from limo_py.kitti import KittiFormatError, KittiSequence
 from limo_py.metrics import KITTI_LENGTHS, ape_rmse, kitti_errors
 from limo_py.synth import SensorRig, write_sequence
+from limo_py.synth.writer import TRUTH_FILE
 
 
 def ensure_sequence(
@@ -52,6 +57,35 @@ def ensure_sequence(
     return KittiSequence(seq_dir)
 
 
+#: the label of limo_py given the true calibration (:func:`with_true_calibration`)
+LIMO_TRUE_CALIBRATION = "limo_py (true calibration)"
+
+
+def add_calibration_argument(parser: argparse.ArgumentParser) -> None:
+    """``--calibration``: which limo_py runs a benchmark makes, with ``calib.txt``'s mounting and/or the true one."""
+    parser.add_argument(
+        "--calibration", nargs="+", choices=("nominal", "true"), default=["nominal"],
+        help=f"what limo_py is given: calib.txt's mounting (nominal, what a user has) and/or, as '{LIMO_TRUE_CALIBRATION}', "
+        "the true mounting and lidar clock offset of each hard render's truth.json (true)",
+    )  # fmt: skip
+
+
+def with_true_calibration(sequence: KittiSequence) -> tuple[KittiSequence, dict[str, float]]:
+    """
+    A diagnosis, not what a user has: the sequence with the camera-lidar mounting of its ``truth.json`` in place of
+    ``calib.txt``'s, and the ``LimoConfig`` override that gives limo_py the lidar's true clock offset.
+
+    :raises FileNotFoundError: for a sequence without ``truth.json`` (a clean render: its ``calib.txt`` is the truth)
+    """
+    path = sequence.sequence_dir / TRUTH_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no true calibration (only renders with difficulty knobs on have one)")
+    truth = json.loads(path.read_text())
+    corrected = copy.copy(sequence)
+    corrected.calibration = dataclasses.replace(sequence.calibration, velo_to_cam=np.array(truth["velo_to_cam"]))
+    return corrected, {"depth.lidar_time_offset_s": float(truth["lidar_time_offset_s"])}
+
+
 def load_average() -> str:
     try:
         return " ".join(Path("/proc/loadavg").read_text().split()[:3])
@@ -70,9 +104,11 @@ def fitting_lengths(ground_truth: np.ndarray) -> list[float]:
 
 
 def odometry_errors(ground_truth: np.ndarray, poses: np.ndarray, lengths: list[float]) -> dict[str, float]:
-    """KITTI t_err (%) and r_err (deg/100 m) over ``lengths``, and the APE RMSE (m)."""
+    """KITTI t_err (%) and r_err (deg/100 m) over ``lengths``, the APE RMSE (m), and the path ratio (the estimated path's
+    length over the true one's, which shows a scale bias that t_err does not sign)."""
     t_err, r_err = kitti_errors([(ground_truth, poses)], lengths=lengths)
-    return {"t_err": t_err, "r_err": r_err, "ape": ape_rmse(ground_truth, poses)}
+    ratio = path_length(poses) / path_length(ground_truth)
+    return {"t_err": t_err, "r_err": r_err, "ape": ape_rmse(ground_truth, poses), "path_ratio": ratio}
 
 
 def azimuth_times(points: np.ndarray) -> np.ndarray:

@@ -3,7 +3,7 @@ limo_py and KISS-ICP on the hard synthetic presets (every difficulty knob on) ag
 sequence (urban, street, highway). Writes ``<out>/limo_hard.md`` (``runs/limo_hard``), with ``--write-docs`` also
 ``docs/results/limo_hard.md``.
 
-    python benchmarks/limo_hard.py --data /tmp/limo_hard --write-docs    # the documented run
+    python benchmarks/limo_hard.py --data /tmp/limo_hard --calibration nominal true --write-docs    # the documented run
     python benchmarks/limo_hard.py --data /tmp/limo_hard --frames 60 --world-seeds 1    # a quick look
 
 limo_py runs as ``limo-run`` does (``run_sequence`` with the default ``LimoConfig``) and is scored as ``limo-eval``
@@ -13,7 +13,9 @@ azimuth, as KISS-ICP's KITTI-raw loader gives them) and without. Every preset is
 ``--world-seeds`` (another world: layout, drive, mounting and clock errors) as ``<preset>_s<world seed>``, once into
 ``--data`` and reused (``benchmarks/ga_limo.py`` names its renders the same way). The page's goal table holds issue
 29's section 2 against every hard sequence but the highway: limo_py's mean t_err no worse than KISS-ICP's without
-deskewing, on the same sequence in the same run.
+deskewing, on the same sequence in the same run. ``--calibration nominal true`` also runs limo_py on each hard render
+with its true camera-lidar mounting and lidar clock offset (``truth.json``; a diagnosis of limo_py's own bias, which
+the hidden mounting error can hide; the goal stays with ``calib.txt``'s nominal calibration, the one a user has).
 """
 
 from __future__ import annotations
@@ -27,7 +29,17 @@ from pathlib import Path
 import numpy as np
 from _cli import UsageError, parse_seeds
 from _machine import machine_description
-from _odometry import ensure_sequence, fitting_lengths, kiss_icp_poses, load_average, odometry_errors, path_length
+from _odometry import (
+    LIMO_TRUE_CALIBRATION,
+    add_calibration_argument,
+    ensure_sequence,
+    fitting_lengths,
+    kiss_icp_poses,
+    load_average,
+    odometry_errors,
+    path_length,
+    with_true_calibration,
+)
 from _page import add_page_arguments, write_pages
 
 import limo_py
@@ -46,13 +58,15 @@ REPORTED_ONLY = "highway"
 KISS_REFERENCE = "KISS-ICP (no deskew)"
 
 
-def run_limo(sequence: KittiSequence, truth: np.ndarray, lengths: list[float]) -> tuple[dict[str, float] | None, str]:
-    """limo_py over every pipeline seed; :return: the mean errors against ``truth`` (None if a seed lost tracking) and a
-    note."""
+def run_limo(
+    sequence: KittiSequence, truth: np.ndarray, lengths: list[float], overrides: dict[str, float] | None = None
+) -> tuple[dict[str, float] | None, str]:
+    """limo_py over every pipeline seed, with ``overrides`` of its default configuration; :return: the mean errors
+    against ``truth`` (None if a seed lost tracking) and a note."""
     runs, seconds = [], []
     for seed in PIPELINE_SEEDS:
         try:
-            poses, stats = run_sequence(sequence, LimoConfig().replace(seed=seed), progress=False)
+            poses, stats = run_sequence(sequence, LimoConfig().replace(seed=seed, **(overrides or {})), progress=False)
         except TrackingLostError as error:
             return None, f"seed {seed}: tracking lost ({error})"
         runs.append(odometry_errors(truth, poses, lengths))
@@ -72,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         default=DEFAULT_WORLD_SEEDS,
         help=f"worlds to render every preset from: a list '1,2', a range '1-3' or one seed (default {DEFAULT_WORLD_SEEDS})",
     )
+    add_calibration_argument(parser)
     add_page_arguments(parser, "limo_hard")
     args = parser.parse_args(argv)
     try:
@@ -86,8 +101,9 @@ def main(argv: list[str] | None = None) -> int:
     load_before, started = load_average(), time.time()
     rendered: list[str] = []  # the sequences this run rendered (the others were in --data already)
     table = [
-        "| kind | sequence | world seed | path (m) | segments (m) | method | t_err (%) | r_err (deg/100 m) | APE RMSE (m) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| kind | sequence | world seed | path (m) | segments (m) | method | t_err (%) | r_err (deg/100 m) | APE RMSE (m) "
+        "| path ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     goal = ["| sequence | world seed | kind | limo_py t_err (%) | KISS-ICP t_err (%) | goal |", "|---|---|---|---|---|---|"]
     met, required = 0, 0
@@ -107,22 +123,33 @@ def main(argv: list[str] | None = None) -> int:
             if not lengths:
                 path = path_length(truth)
                 parser.error(f"--frames {args.frames}: {name}'s path is {path:.0f} m, shorter than any segment; give more")
-            limo, note = run_limo(sequence, truth, lengths)
-            notes.append(f"- {name} limo_py: {note}")
-            rows: list[tuple[str, dict[str, float] | None]] = [("limo_py", limo)]
+            rows: list[tuple[str, dict[str, float] | None]] = []
+            if "nominal" in args.calibration or family == "clean":  # a clean render's calib.txt is its truth
+                limo, note = run_limo(sequence, truth, lengths)
+                notes.append(f"- {name} limo_py: {note}")
+                rows.append(("limo_py", limo))
+            if "true" in args.calibration and family == "hard":
+                corrected, overrides = with_true_calibration(sequence)
+                limo_true, note = run_limo(corrected, truth, lengths, overrides)
+                notes.append(f"- {name} {LIMO_TRUE_CALIBRATION}: {note}")
+                rows.append((LIMO_TRUE_CALIBRATION, limo_true))
             for deskew in (False, True) if family == "hard" else (False,):
                 label = f"KISS-ICP ({'deskew' if deskew else 'no deskew'})"
                 rows.append((label, odometry_errors(truth, kiss_icp_poses(sequence, deskew=deskew)[0], lengths)))
             segments = ", ".join(f"{x:.0f}" for x in lengths)
             for label, e in rows:
-                cells = "tracking lost | | " if e is None else f"{e['t_err']:.3f} | {e['r_err']:.3f} | {e['ape']:.3f}"
+                cells = (
+                    "tracking lost | | | "
+                    if e is None
+                    else f"{e['t_err']:.3f} | {e['r_err']:.3f} | {e['ape']:.3f} | {e['path_ratio']:.4f}"
+                )
                 table.append(
                     f"| {kind} | {preset} ({family}) | {world_seed} | {path_length(truth):.0f} | {segments} | {label} "
                     f"| {cells} |"
                 )
                 if e is not None:
                     t_errs.setdefault(kind, {}).setdefault(family, {}).setdefault(label, []).append(e["t_err"])
-            if family == "hard":
+            if family == "hard" and "nominal" in args.calibration:
                 kiss = dict(rows)[KISS_REFERENCE]
                 assert kiss is not None  # KISS-ICP always returns poses
                 ok = limo is not None and limo["t_err"] <= kiss["t_err"]
@@ -135,8 +162,11 @@ def main(argv: list[str] | None = None) -> int:
     summary = ["| kind | method | clean t_err (%) | hard t_err (%) | hard / clean |", "|---|---|---|---|---|"]
     for kind, families in t_errs.items():
         for label, hard_values in families.get("hard", {}).items():
-            # The clean scans are instantaneous: KISS-ICP ran on them without deskewing.
-            clean_values = families.get("clean", {}).get("KISS-ICP (no deskew)" if label.startswith("KISS") else label)
+            # The clean scans are instantaneous: KISS-ICP ran on them without deskewing; their calib.txt is their truth.
+            clean_label = {LIMO_TRUE_CALIBRATION: "limo_py"}.get(
+                label, "KISS-ICP (no deskew)" if label.startswith("KISS") else label
+            )
+            clean_values = families.get("clean", {}).get(clean_label)
             hard_mean = float(np.mean(hard_values))
             if clean_values:
                 clean_mean = float(np.mean(clean_values))
@@ -159,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"## The goal: limo_py no worse than {KISS_REFERENCE} on each hard sequence ({REPORTED_ONLY}: reported only)",
         "",
-        f"Met on {met} of {required}.",
+        f"Met on {met} of {required}." if required else "Not measured: limo_py ran with the true calibration only.",
         "",
         *goal,
         "",

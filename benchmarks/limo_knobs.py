@@ -3,8 +3,10 @@ What each difficulty knob of the hard presets costs: limo_py (defaults) and KISS
 knobs turned off at a time (set to the clean presets' values), against the same world with every knob on. Per sequence,
 t_err and the path-length ratio (estimated over true path), so that a knob whose errors cancel another's shows as a
 change of sign. The world, the route and every other knob stay the same: each effect draws from its own random stream.
+``--calibration true`` also runs limo_py with each render's true camera-lidar mounting and lidar clock offset (from its
+``truth.json``, not its ``calib.txt``): a diagnosis of limo_py's own bias, which the hidden mounting error can hide.
 
-    python benchmarks/limo_knobs.py --data /tmp/limo_knobs --write-docs    # the documented run
+    python benchmarks/limo_knobs.py --data /tmp/limo_knobs --calibration nominal true --write-docs    # the documented run
     python benchmarks/limo_knobs.py --data /tmp/limo_knobs --frames 40 --presets 04h --variants "no vignetting"
 
 Writes ``<out>/limo_knobs.md`` (``runs/limo_knobs``), with ``--write-docs`` also ``docs/results/limo_knobs.md``, after
@@ -21,7 +23,16 @@ from pathlib import Path
 
 import numpy as np
 from _machine import machine_description
-from _odometry import ensure_sequence, fitting_lengths, kiss_icp_poses, load_average, odometry_errors, path_length
+from _odometry import (
+    LIMO_TRUE_CALIBRATION,
+    add_calibration_argument,
+    ensure_sequence,
+    fitting_lengths,
+    kiss_icp_poses,
+    load_average,
+    odometry_errors,
+    with_true_calibration,
+)
 from _page import add_page_arguments, write_pages
 
 from ga_tune.journal import Journal, RecordKeys
@@ -53,6 +64,20 @@ VARIANTS: dict[str, dict[str, object]] = {
     "no shadows": {"shadows": False},
     "no label errors": {"label_boundary_px": 0, "mislabel_fraction": 0.0},
 }
+CAMERA_VARIANTS = (
+    "no vignetting", "no motion blur", "no exposure changes", "no sensor noise", "full road contrast", "no shadows"
+)  # fmt: skip
+#: every knob that neither the camera nor the drive and its terrain has: the lidar's, the calibration's and the world's
+NON_CAMERA_KNOBS = {
+    **{knob: value for variant, knobs in VARIANTS.items() if variant not in CAMERA_VARIANTS for knob, value in knobs.items()},
+    "pedestrian_spacing_m": 0.0,
+    "cyclist_spacing_m": 0.0,
+    "bicycle_spacing_m": 0.0,
+}
+VARIANTS |= {
+    "no camera knobs": {knob: value for variant in CAMERA_VARIANTS for knob, value in VARIANTS[variant].items()},
+    "camera knobs only": NON_CAMERA_KNOBS,  # with the drive and the terrain of the hard preset
+}
 
 
 def sequence_name(preset: str, variant: str) -> str:
@@ -60,19 +85,21 @@ def sequence_name(preset: str, variant: str) -> str:
 
 
 def measure(sequence: KittiSequence, method: str, seed: int) -> dict[str, float] | None:
-    """One run of ``method`` (``limo_py`` with pipeline ``seed``, or ``KISS-ICP``): its errors and path ratio, or
-    ``None`` where limo_py lost tracking."""
+    """One run of ``method`` (``limo_py`` or :data:`LIMO_TRUE_CALIBRATION` with pipeline ``seed``, or ``KISS-ICP``):
+    its errors and path ratio, or ``None`` where limo_py lost tracking."""
     truth = sequence.poses
     if method == "KISS-ICP":
         poses, seconds = kiss_icp_poses(sequence, deskew=False)
     else:
+        overrides: dict[str, float] = {}
+        if method == LIMO_TRUE_CALIBRATION:
+            sequence, overrides = with_true_calibration(sequence)
         try:
-            poses, stats = run_sequence(sequence, LimoConfig().replace(seed=seed), progress=False)
+            poses, stats = run_sequence(sequence, LimoConfig().replace(seed=seed, **overrides), progress=False)
         except TrackingLostError:
             return None
         seconds = stats.seconds_per_frame
-    errors = odometry_errors(truth, poses, fitting_lengths(truth))
-    return {**errors, "path_ratio": path_length(poses) / path_length(truth), "seconds": seconds}
+    return {**odometry_errors(truth, poses, fitting_lengths(truth)), "seconds": seconds}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -86,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         "--variants", type=lambda text: [v.strip() for v in text.split(",")], default=list(VARIANTS),
         help=f"comma-separated, of: {', '.join(VARIANTS)} (default all; 'all knobs on' is always run)",
     )  # fmt: skip
+    add_calibration_argument(parser)
     add_page_arguments(parser, NAME)
     args = parser.parse_args(argv)
     unknown = [v for v in args.variants if v not in VARIANTS]
@@ -94,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.frames < 2:
         parser.error(f"{args.frames=} must be >= 2")
     variants = ["all knobs on", *[v for v in args.variants if v != "all knobs on"]]
+    limo_methods = [
+        method for option, method in (("nominal", "limo_py"), ("true", LIMO_TRUE_CALIBRATION)) if option in args.calibration
+    ]
     data, rig, out = Path(args.data), SensorRig(scale=args.scale), Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     # the project's journal: a line torn by a kill is skipped and cut before the next append
@@ -101,7 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     done = {record["key"]: record["result"] for record in journal.records()}
     journal.drop_torn_tail()
     command = "python benchmarks/limo_knobs.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    load_before, started, rendered = load_average(), time.time(), []
+    load_before, started = load_average(), time.time()
+    rendered: list[str] = []
     table = [
         "| kind | sequence | knobs | method | t_err (%) | t_err per seed | path ratio | r_err (deg/100 m) | APE RMSE (m) |",
         "|---|---|---|---|---|---|---|---|---|",
@@ -117,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
                 route = sequence.poses
             elif not np.allclose(sequence.poses, route):  # the comparison holds only on the same drive
                 raise RuntimeError(f"{name}: the knobs {knobs} changed the drive; the variants must share it")
-            for method, seeds in (("limo_py", args.seeds), ("KISS-ICP", [0])):
+            for method, seeds in [*((method, args.seeds) for method in limo_methods), ("KISS-ICP", [0])]:
                 runs = []
                 for seed in seeds:
                     key = f"{name}|{args.frames}|{args.scale}|{method}|{seed}"
@@ -129,21 +161,23 @@ def main(argv: list[str] | None = None) -> int:
                     cells = "tracking lost | | | | "
                 else:
                     mean = {k: float(np.mean([run[k] for run in runs])) for k in runs[0]}
-                    per_seed = " / ".join(f"{run['t_err']:.3f}" for run in runs) if method == "limo_py" else "deterministic"
+                    per_seed = " / ".join(f"{run['t_err']:.3f}" for run in runs) if method != "KISS-ICP" else "deterministic"
                     cells = (
                         f"{mean['t_err']:.3f} | {per_seed} | {mean['path_ratio']:.4f} | {mean['r_err']:.3f} | "
                         f"{mean['ape']:.3f}"
                     )
                 table.append(f"| {PRESETS[preset].kind} | {preset} | {variant} | {method} | {cells} |")
-            print("\n".join(table[-2:]), flush=True)
+            print("\n".join(table[-len(limo_methods) - 1 :]), flush=True)
         minutes = (time.time() - started) / 60.0
         lines = [
             f"Machine: {machine_description()}; load average at start {load_before}, now {load_average()}.",
             f"Command: `{command}` ({minutes:.0f} min in this call, rendering {', '.join(rendered) or 'nothing'}; runs "
             f"journalled by earlier calls are not counted). Sequences: {args.frames} frames, world seed {WORLD_SEED}, "
             f"scale {args.scale} ({rig.image_size[0]}x{rig.image_size[1]}), lidar 64 x {rig.azimuth_samples}. limo_py: "
-            f"default LimoConfig, mean over the pipeline seeds {', '.join(map(str, args.seeds))}; KISS-ICP without "
-            "deskewing, deterministic. Path ratio: the estimated path's length over the true one's.",
+            f"default LimoConfig, mean over the pipeline seeds {', '.join(map(str, args.seeds))}; {LIMO_TRUE_CALIBRATION}: "
+            "the same with the render's true camera-lidar mounting and lidar clock offset (its truth.json) instead of "
+            "calib.txt's nominal ones. KISS-ICP without deskewing, deterministic. Path ratio: the estimated path's length "
+            "over the true one's.",
             "",
             *table,
         ]

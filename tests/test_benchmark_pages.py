@@ -70,6 +70,8 @@ def test_no_benchmark_defaults_to_a_committed_page() -> None:
         ("limo_hard", ["--frames", "1"], "--frames 1: a sequence needs at least 2 frames"),
         ("limo_knobs", ["--variants", "no vignetting,no such knob"], "unknown variants ['no such knob']"),
         ("limo_knobs", ["--frames", "1"], "args.frames=1"),
+        ("limo_knobs", ["--calibration", "exact"], "argument --calibration: invalid choice: 'exact'"),
+        ("limo_hard", ["--calibration", "nominal", "exact"], "argument --calibration: invalid choice: 'exact'"),
     ],
 )
 def test_limo_benchmarks_refuse_bad_input_before_rendering(
