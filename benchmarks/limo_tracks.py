@@ -34,18 +34,23 @@ from limo_py.config import LimoConfig  # noqa: E402
 from limo_py.depth import project_lidar  # noqa: E402
 from limo_py.features import FeatureTracker  # noqa: E402
 from limo_py.kitti import KittiSequence  # noqa: E402
-from limo_py.synth import SensorRig  # noqa: E402
+from limo_py.synth import PRESETS, SensorRig  # noqa: E402
 from limo_py.synth.difficulty import CLEAN  # noqa: E402
 
 NAME = "limo_tracks"
 WORLD_SEED = 1
-#: the hard preset's camera knobs (its values), on the otherwise clean world
-CAMERA_KNOBS: dict[str, object] = dict(
-    auto_exposure=True, exposure_variation=0.15, vignetting=0.3, exposure_time_s=0.004, shot_noise=0.08,
-    road_contrast=0.3, shadows=True,
+CAMERA_KNOB_NAMES = (
+    "auto_exposure", "exposure_variation", "vignetting", "exposure_time_s", "shot_noise", "road_contrast", "shadows"
 )  # fmt: skip
 CLEAN_KNOBS = {field.name: getattr(CLEAN, field.name) for field in dataclasses.fields(CLEAN)}
-WORLDS = {"camera knobs off": CLEAN_KNOBS, "camera knobs on": CLEAN_KNOBS | CAMERA_KNOBS}
+
+
+def worlds(preset: str) -> dict[str, dict[str, object]]:
+    """The two renders' knobs: every knob off, and every knob off but the camera's (at the preset's values)."""
+    camera = {name: getattr(PRESETS[preset].difficulty, name) for name in CAMERA_KNOB_NAMES}
+    return {"camera knobs off": CLEAN_KNOBS, "camera knobs on": CLEAN_KNOBS | camera}
+
+
 TRACKERS: dict[str, dict[str, object]] = {
     "KLT (default)": {},
     "KLT + affine refinement (6 iterations)": {"tracking.klt_affine_iterations": 6},
@@ -112,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         "| world | tracker | tracks | median error, all (%) | below the horizon (%) | above it (%) |",
         "|---|---|---|---|---|---|",
     ]
-    for world, knobs in WORLDS.items():
+    for world, knobs in worlds(args.preset).items():
         name = f"{args.preset}_tracks_{'camera' if world.endswith('on') else 'clean'}"
         sequence = ensure_sequence(
             data, args.preset, seed=WORLD_SEED, frames=args.frames, rig=rig, name=name, rendered=rendered, knobs=knobs
