@@ -119,6 +119,11 @@ class TrackingConfig(_Group):
         path. Off (0) by default: the refinement removes that bias, but with the mounting errors of the synthetic
         sequences it lowered t_err on some and raised it on others (docs/limo.md, "Affine track refinement"), and it
         costs about 34 ms per frame at KITTI's resolution (6 iterations)
+    :param border_margin_px: a track that lands within this many pixels of the image's edge ends there, and no corner
+        is detected there. Near the edge the KLT window reaches past the image, whose replicated border does not move,
+        and those tracks come out short: on the hard preset ``00h`` (true calibration, exact depths) the tracks within
+        20 px of the edge were 0.8-1.5 % short of their flow, the others 0.05-0.5 % (docs/results/limo_shortfall.md).
+        In pixels of the image given. Off (0) by default, as the affine refinement, for the same reason
     :param max_forward_backward_px: a track is dropped when tracking back lands further than this from its start
     :param flow_neighbours: neighbours compared in the flow-based outlier rejection
     :param flow_outlier_px: a feature whose flow differs from its neighbours' median flow by more than this and points
@@ -142,6 +147,7 @@ class TrackingConfig(_Group):
     klt_subpixel_window_px: int = _p(0, ge=0)
     klt_subpixel_max_shift_px: float = _p(1.0, gt=0.0)
     klt_affine_iterations: int = _p(0, ge=0)
+    border_margin_px: float = _p(0.0, ge=0.0)
     max_forward_backward_px: float = _p(1.0, gt=0.0)
     flow_neighbours: int = _p(8, ge=1)
     flow_outlier_px: float = _p(3.0, ge=0.0)

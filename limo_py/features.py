@@ -121,6 +121,18 @@ def flow_outliers(
 AFFINE_MAX_SHIFT_PX, AFFINE_MAX_DEFORMATION = 1.5, 0.5
 
 
+def within_margin(points: np.ndarray, image_size: tuple[int, int], margin_px: float) -> np.ndarray:
+    """
+    :param points: (N, 2) pixel positions
+    :param image_size: (width, height)
+    :param margin_px: distance kept from the image's edge (0: anywhere in the image)
+    :return: (N,) whether each point lies at least ``margin_px`` inside the image (pixel centres 0 .. size - 1)
+    """
+    width, height = image_size
+    x, y = points[:, 0], points[:, 1]
+    return (x >= margin_px) & (x <= width - 1 - margin_px) & (y >= margin_px) & (y <= height - 1 - margin_px)
+
+
 def affine_refine(
     previous_image: np.ndarray,
     image: np.ndarray,
@@ -250,7 +262,7 @@ class FeatureTracker:
             )
             backward = backward.reshape(-1, 2)
             height, width = image.shape
-            inside = (forward[:, 0] >= 0) & (forward[:, 0] <= width - 1) & (forward[:, 1] >= 0) & (forward[:, 1] <= height - 1)
+            inside = within_margin(forward, (width, height), 0.0)
             round_trip = np.linalg.norm(backward - self._points, axis=1)
             good = (status[:, 0] == 1) & (status_back[:, 0] == 1) & inside & (round_trip < t.max_forward_backward_px)
             ids, points, previous = self._ids[good], forward[good], self._points[good]
@@ -271,6 +283,9 @@ class FeatureTracker:
                 iterations=t.klt_affine_iterations,
             )
             points = self._relocalise(image, points)
+            if t.border_margin_px:  # where the refined track ends
+                keep = within_margin(points, (width, height), t.border_margin_px)
+                ids, points, previous = ids[keep], points[keep], previous[keep]
         new_points = self._detect(image, points)
         new_ids = np.arange(self._next_id, self._next_id + len(new_points))
         self._next_id += len(new_points)
@@ -307,7 +322,9 @@ class FeatureTracker:
         wanted = t.max_features - len(existing)
         if wanted < t.max_features // 10:  # top up only when a tenth of the budget is free
             return np.zeros((0, 2), np.float32)
-        mask = np.full(image.shape, 255, np.uint8)
+        mask = np.zeros(image.shape, np.uint8)
+        margin = int(np.ceil(t.border_margin_px))
+        mask[margin : image.shape[0] - margin, margin : image.shape[1] - margin] = 255
         for x, y in np.round(existing).astype(int):
             cv2.circle(mask, (int(x), int(y)), t.feature_min_distance_px, 0, -1)
         corners = cv2.goodFeaturesToTrack(
@@ -320,5 +337,7 @@ class FeatureTracker:
         )
         if corners is None:
             return np.zeros((0, 2), np.float32)
-        corners = cv2.cornerSubPix(image, corners, (4, 4), (-1, -1), SUBPIXEL_CRITERIA)
-        return corners.reshape(-1, 2).astype(np.float32)
+        corners = cv2.cornerSubPix(image, corners, (4, 4), (-1, -1), SUBPIXEL_CRITERIA).reshape(-1, 2)
+        if t.border_margin_px:  # the sub-pixel step may move a corner back into the margin
+            corners = corners[within_margin(corners, (image.shape[1], image.shape[0]), t.border_margin_px)]
+        return corners.astype(np.float32)

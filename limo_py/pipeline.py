@@ -12,9 +12,9 @@ from tqdm import tqdm
 
 from limo_py.bundle_adjustment import BundleResult, bundle_adjust
 from limo_py.config import LimoConfig
-from limo_py.depth import deskew_scan, estimate_depths, index_lidar, project_lidar
+from limo_py.depth import FeatureDepths, LidarImage, deskew_scan, estimate_depths, index_lidar, project_lidar
 from limo_py.features import FeatureTracker, TrackedFeatures
-from limo_py.ground import fit_ground_plane
+from limo_py.ground import GroundPlane, fit_ground_plane
 from limo_py.keyframes import Keyframe, KeyframeSelector
 from limo_py.kitti import Calibration, KittiSequence
 from limo_py.landmarks import LandmarkSet, select_landmarks
@@ -165,14 +165,7 @@ class LimoOdometry:
         )
         plane, ground_mask = fitted if fitted is not None else (None, np.zeros(len(cloud), dtype=bool))
         lidar = index_lidar(cloud, self.camera_matrix, self.image_size, ground_mask)
-        feature_depths = estimate_depths(
-            features.points,
-            lidar,
-            self.camera_matrix,
-            c,
-            ground_plane=plane,
-            feature_labels=features.labels if label_image is not None else None,
-        )
+        feature_depths = self._feature_depths(features, lidar, plane, with_labels=label_image is not None)
         depths = feature_depths.depth
         after_depth = time.perf_counter()
 
@@ -212,6 +205,20 @@ class LimoOdometry:
         ):
             self.stats.stage_seconds[stage] += seconds
         return self._keyframe_pose[reference] @ since_keyframe
+
+    def _feature_depths(
+        self, features: TrackedFeatures, lidar: LidarImage, plane: GroundPlane | None, *, with_labels: bool
+    ) -> FeatureDepths:
+        """This frame's feature depths from its indexed lidar cloud and ground plane (``with_labels``: the features'
+        labels came from a label image)."""
+        return estimate_depths(
+            features.points,
+            lidar,
+            self.camera_matrix,
+            self.config,
+            ground_plane=plane,
+            feature_labels=features.labels if with_labels else None,
+        )
 
     def _near_view(self, scan: np.ndarray) -> np.ndarray:
         """

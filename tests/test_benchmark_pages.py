@@ -73,6 +73,7 @@ def test_no_benchmark_defaults_to_a_committed_page() -> None:
         ("limo_knobs", ["--calibration", "exact"], "argument --calibration: invalid choice: 'exact'"),
         ("limo_hard", ["--calibration", "nominal", "exact"], "argument --calibration: invalid choice: 'exact'"),
         ("limo_tracks", ["--frames", "1"], "--frames 1: a track needs at least 2 frames"),
+        ("limo_shortfall", ["--frames", "10"], "--frames 10: the diagnosis needs at least 20 frames"),
     ],
 )
 def test_limo_benchmarks_refuse_bad_input_before_rendering(

@@ -1,5 +1,6 @@
-"""The limo benchmarks' measurements: the true calibration of a hard render (``benchmarks/_odometry.py``) and a track's
-error along its true flow (``benchmarks/limo_tracks.py``)."""
+"""The limo benchmarks' measurements: the true calibration of a hard render (``benchmarks/_odometry.py``), a track's
+error along its true flow (``benchmarks/limo_tracks.py``), and the true depths and weighted track errors of
+``benchmarks/limo_shortfall.py``."""
 
 from __future__ import annotations
 
@@ -14,8 +15,10 @@ from limo_py.kitti import KittiSequence
 pytest.importorskip("open3d")
 
 from benchmarks._odometry import with_true_calibration  # noqa: E402
+from benchmarks.limo_shortfall import TrueDepths, flow_weighted_error  # noqa: E402
 from benchmarks.limo_tracks import along_flow_errors  # noqa: E402
 from limo_py.synth import SensorRig, write_sequence  # noqa: E402
+from limo_py.synth.render import RaycastFrame, render_radiance  # noqa: E402
 
 TINY = SensorRig(scale=0.1, azimuth_samples=128, supersampling=1)
 
@@ -49,3 +52,31 @@ def test_along_flow_error_is_the_signed_fraction_of_the_true_flow():
     # 1 % short; 25 % long; and 1 px across the flow, which is not along it
     tracked = np.array([[19.9, 10.0], [0.0, -5.0], [8.0 + 0.8, 9.0 - 0.6]])
     np.testing.assert_allclose(along_flow_errors(start, tracked, true_end), [-0.01, 0.25, 0.0], atol=1e-12)
+
+
+def test_flow_weighted_error_weighs_by_the_squared_flow_and_leaves_out_far_tracks():
+    start = np.zeros((3, 2))
+    true_end = np.array([[10.0, 0.0], [0.0, 20.0], [5.0, 0.0]])
+    # 1 % short on 10 px, 0.5 % long on 20 px, and 30 % short (left out, as the motion's robust loss leaves it)
+    tracked = np.array([[9.9, 0.0], [0.0, 20.1], [3.5, 0.0]])
+    assert flow_weighted_error(start, tracked, true_end) == pytest.approx((-0.1 * 10 + 0.1 * 20) / (100 + 400), abs=1e-12)
+    assert np.isnan(flow_weighted_error(start[2:], tracked[2:], true_end[2:]))
+
+
+def test_true_depths_are_the_depths_the_renderer_saw(tmp_path):
+    frames = 3
+    true_depth = TrueDepths("04h", seed=3, frames=frames, rig=TINY, knobs={})
+    world = true_depth.world
+    time_s = 0.2  # frame 2
+    layers = [RaycastFrame(world.static_mesh)] + [
+        RaycastFrame(mesh) for mesh in (world.crowns_at(time_s), world.traffic_at(time_s)) if mesh is not None
+    ]
+    pose = world.body_poses(np.array([time_s]))[0] @ TINY.camera_in_body
+    _, _, rendered = render_radiance(layers, pose, TINY, road_contrast=1.0, shadows=False)
+    width, height = TINY.image_size
+    v, u = np.mgrid[0:height:3, 0:width:5]
+    cast = true_depth(2, np.c_[u.ravel(), v.ravel()].astype(float))
+    seen = rendered[v.ravel(), u.ravel()]
+    assert np.isfinite(seen).sum() > 0.5 * len(seen)  # the ground and the street fill most of the view
+    np.testing.assert_allclose(cast, seen, rtol=1e-5)
+    assert not np.allclose(true_depth(0, np.c_[u.ravel(), v.ravel()].astype(float)), cast)  # the car moved

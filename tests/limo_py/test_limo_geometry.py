@@ -317,3 +317,37 @@ def test_flow_outliers_flags_features_moving_against_their_neighbours():
     outliers = flow_outliers(previous, current, neighbours=8, threshold_px=3.0, max_angle_deg=30.0)
     assert outliers[:10].all() and outliers[20:25].all()
     assert not outliers[10:20].any() and outliers[25:].mean() < 0.02
+
+
+def test_border_margin_ends_tracks_and_detections_near_the_edge():
+    rng = np.random.default_rng(4)
+    big = _texture(rng, (300, 400))
+    first, second = big[20:260, 20:340], big[15:255, 12:332]  # content moves by (+8, +5) px
+    width, height = first.shape[1], first.shape[0]
+
+    def distance_to_edge(points: np.ndarray) -> np.ndarray:
+        return np.minimum.reduce([points[:, 0], width - 1 - points[:, 0], points[:, 1], height - 1 - points[:, 1]])
+
+    tracks = {}
+    for margin in (0.0, 12.0):
+        tracker = FeatureTracker(LimoConfig().replace(max_features=600, border_margin_px=margin))
+        detected = tracker.track(first)
+        moved = tracker.track(second)
+        tracks[margin] = (detected, moved)
+        assert np.all(distance_to_edge(detected.points) >= margin) and np.all(distance_to_edge(moved.points) >= margin)
+    # without a margin some corners and tracks lie within 12 px of the edge; with it, those near the right and bottom
+    # edges that the shift carries into the margin are dropped, and the rest are the same tracks at the same places
+    plain_detected, plain_moved = tracks[0.0]
+    assert (distance_to_edge(plain_detected.points) < 12).sum() > 20
+    assert (distance_to_edge(plain_moved.points[plain_moved.tracked]) < 12).sum() > 20
+    kept_detected, kept_moved = tracks[12.0]
+    entered = distance_to_edge(kept_detected.points + np.array([8.0, 5.0])) < 12
+    tracked_ids = set(kept_moved.ids[kept_moved.tracked])
+    assert entered.sum() > 5 and not tracked_ids & set(kept_detected.ids[entered])
+    error = np.linalg.norm(kept_moved.points - kept_moved.previous_points - np.array([8.0, 5.0]), axis=1)[kept_moved.tracked]
+    assert kept_moved.tracked.sum() > 200 and np.quantile(error, 0.99) < 0.1
+
+
+def test_border_margin_must_not_be_negative():
+    with pytest.raises(ValueError, match="border_margin_px"):
+        LimoConfig().replace(border_margin_px=-1.0)
