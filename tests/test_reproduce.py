@@ -144,7 +144,7 @@ def test_beyond_fetchpush_specs_and_tiny_run(tmp_path: Path) -> None:
                 beyond.main(["--settings", done["setting"], "--out", str(tmp_path)])
             continue
         schedule = authors if schedule_label(done) == "authors'" else args
-        assert beyond.build_spec(done["setting"], schedule).key(done["seed"]) == done["key"], done["setting"]
+        assert beyond.build_spec(done["setting"], schedule, done["env"]).key(done["seed"]) == done["key"], done["setting"]
     # The authors' schedule: one target update per cycle of 40 gradient steps, Xavier init kept beside layer norm.
     ln = beyond.build_spec("AACHER A1C1 GA B2048 UTD0.4 LN", authors)
     assert (ln.hyperparams["target_update_interval"], ln.normalize_kwargs["raw_clip_obs"]) == (40, 200.0)
