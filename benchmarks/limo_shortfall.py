@@ -183,7 +183,7 @@ def diagnose(
     for frame, (points, observed, previous_2d, current_2d, estimate) in sorted(odometry.motions.items()):
         motion = np.linalg.inv(truth[frame]) @ truth[frame - 1]
         step = float(np.linalg.norm(motion[:3, 3]))
-        if step < MIN_STEP_M or len(points) < config.motion.min_pnp_points:
+        if step < MIN_STEP_M or len(points) < c.min_pnp_points:
             continue
         estimated.append(np.linalg.norm(estimate.motion[:3, 3]) / step)
         start, true_end = project(points, k), project(points @ motion[:3, :3].T + motion[:3, 3], k)
