@@ -31,7 +31,7 @@ import numpy as np
 import stable_baselines3
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
         )  # fmt: skip
         for transition in transitions:
             made.replay_buffer.add(*transition)
-        made.set_logger(configure(None, []))
+        made.set_logger(Logger(folder=None, output_formats=[]))
         return made
 
     sampling_rows = []

@@ -142,9 +142,9 @@ def main(argv: list[str] | None = None) -> int:
     variants = build(args.device)
     for model in variants.values():
         if hasattr(model, "set_logger"):
-            from stable_baselines3.common.logger import configure
+            from stable_baselines3.common.logger import Logger
 
-            model.set_logger(configure(None, []))
+            model.set_logger(Logger(folder=None, output_formats=[]))
     times: dict[str, list[float]] = {name: [] for name in variants}
     for _ in range(args.rounds):
         for name, model in variants.items():

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import DDPG
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.logger import Logger
 from torch import nn
 from torch.nn import functional as F
 
@@ -47,7 +47,7 @@ def fixed_batches(model, n: int, seed: int = 0, reward: float | None = None):
 def replay(model, batches) -> None:
     queue = list(batches)
     model.replay_buffer.sample = lambda *args, **kwargs: queue.pop(0)
-    model.set_logger(configure(None, []))
+    model.set_logger(Logger(folder=None, output_formats=[]))
     model.train(gradient_steps=len(batches), batch_size=64)
 
 

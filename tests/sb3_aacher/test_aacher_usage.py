@@ -10,7 +10,7 @@ import pytest
 import torch as th
 from stable_baselines3 import HerReplayBuffer
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -47,7 +47,7 @@ def test_her_vec_env_save_load_round_trip(tmp_path):
 
     # So one more gradient step on the same batch gives the same networks, with or without the save and load.
     for m in (model, loaded):
-        m.set_logger(configure(None, []))
+        m.set_logger(Logger(folder=None, output_formats=[]))
         np.random.seed(7)  # the HER buffer samples with numpy's global generator
         th.manual_seed(7)
         m.train(gradient_steps=1, batch_size=32)
