@@ -74,6 +74,8 @@ def test_no_benchmark_defaults_to_a_committed_page() -> None:
         ("limo_hard", ["--calibration", "nominal", "exact"], "argument --calibration: invalid choice: 'exact'"),
         ("limo_tracks", ["--frames", "1"], "--frames 1: a track needs at least 2 frames"),
         ("limo_shortfall", ["--frames", "10"], "--frames 10: the diagnosis needs at least 20 frames"),
+        ("limo_mounting", ["--frames", "10"], "--frames 10: the devkit's shortest segment needs at least 20 frames"),
+        ("limo_mounting", ["--presets", "01h"], "argument --presets: invalid choice: '01h'"),
     ],
 )
 def test_limo_benchmarks_refuse_bad_input_before_rendering(

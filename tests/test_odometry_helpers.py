@@ -1,6 +1,6 @@
 """The limo benchmarks' measurements: the true calibration of a hard render (``benchmarks/_odometry.py``), a track's
-error along its true flow (``benchmarks/limo_tracks.py``), and the true depths and weighted track errors of
-``benchmarks/limo_shortfall.py``."""
+error along its true flow (``benchmarks/limo_tracks.py``), the true depths and weighted track errors of
+``benchmarks/limo_shortfall.py``, and the parts of the mounting error of ``benchmarks/limo_mounting.py``."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import json
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from limo_py.config import LimoConfig
 from limo_py.kitti import KittiSequence
@@ -15,6 +16,7 @@ from limo_py.kitti import KittiSequence
 pytest.importorskip("open3d")
 
 from benchmarks._odometry import with_true_calibration  # noqa: E402
+from benchmarks.limo_mounting import MOUNTINGS, mounting_error, mounting_variants  # noqa: E402
 from benchmarks.limo_shortfall import TrueDepths, flow_weighted_error  # noqa: E402
 from benchmarks.limo_tracks import along_flow_errors  # noqa: E402
 from limo_py.synth import SensorRig, write_sequence  # noqa: E402
@@ -80,3 +82,49 @@ def test_true_depths_are_the_depths_the_renderer_saw(tmp_path):
     assert np.isfinite(seen).sum() > 0.5 * len(seen)  # the ground and the street fill most of the view
     np.testing.assert_allclose(cast, seen, rtol=1e-5)
     assert not np.allclose(true_depth(0, np.c_[u.ravel(), v.ravel()].astype(float)), cast)  # the car moved
+
+
+def _mounting(rotvec_deg: list[float], translation: list[float]) -> np.ndarray:
+    made = np.eye(4)
+    axes = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])  # lidar x forward -> camera z
+    made[:3, :3] = Rotation.from_rotvec(np.radians(rotvec_deg)).as_matrix() @ axes
+    made[:3, 3] = translation
+    return made
+
+
+def test_mounting_error_is_in_camera_axes():
+    nominal = _mounting([0.0, 0.0, 0.0], [0.0, -0.08, -0.27])
+    true = _mounting([0.04, -0.19, 0.03], [0.013, -0.095, -0.266])
+
+    rotation, translation = mounting_error(nominal, true)
+
+    np.testing.assert_allclose(rotation, [0.04, -0.19, 0.03], atol=1e-9)
+    np.testing.assert_allclose(translation, [0.013, -0.015, 0.004], atol=1e-12)
+
+
+def test_each_mounting_variant_takes_only_its_part_from_the_truth():
+    nominal = _mounting([0.0, 0.0, 0.0], [0.0, -0.08, -0.27])
+    true = _mounting([0.04, -0.19, 0.03], [0.013, -0.095, -0.266])
+
+    variants = mounting_variants(nominal, true, 0.005)
+
+    assert list(variants) == list(MOUNTINGS)
+    given, clock = variants["calib.txt"]
+    np.testing.assert_array_equal(given, nominal)
+    assert clock == 0.0
+    given, clock = variants["true (and true clock)"]
+    np.testing.assert_array_equal(given, true)
+    assert clock == 0.005
+    given, clock = variants["true rotation only"]
+    np.testing.assert_array_equal(given[:3, :3], true[:3, :3])
+    np.testing.assert_array_equal(given[:3, 3], nominal[:3, 3])
+    given, clock = variants["true translation only"]
+    np.testing.assert_array_equal(given[:3, :3], nominal[:3, :3])
+    np.testing.assert_array_equal(given[:3, 3], true[:3, 3])
+    given, clock = variants["true height only"]
+    np.testing.assert_array_equal(given[:3, :3], nominal[:3, :3])
+    np.testing.assert_array_equal(given[:3, 3], [0.0, -0.095, -0.27])
+    for name in MOUNTINGS[2:]:
+        assert variants[name][1] == 0.0
+        np.testing.assert_array_equal(variants[name][0][3], [0.0, 0.0, 0.0, 1.0])
+    assert not np.shares_memory(variants["calib.txt"][0], nominal)
