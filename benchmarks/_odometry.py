@@ -9,10 +9,13 @@ import dataclasses
 import json
 import shutil
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from ga_tune.journal import Journal, RecordKeys
 from limo_py.kitti import KittiFormatError, KittiSequence
 from limo_py.metrics import KITTI_LENGTHS, ape_rmse, kitti_errors
 from limo_py.synth import SensorRig, write_sequence
@@ -55,6 +58,36 @@ def ensure_sequence(
     if rendered is not None:
         rendered.append(note)
     return KittiSequence(seq_dir)
+
+
+class RunJournal:
+    """
+    A benchmark's finished runs, one line per run in ``<out>/<name>.jsonl`` (the project's journal: a line torn by a
+    kill is skipped and cut before the next append), so that the same command run again repeats none of them.
+
+    :param key_fields: what a run's key is made of, e.g. ``"sequence|frames|seed"``: a line whose key has another
+        number of fields is refused as corrupt
+    """
+
+    def __init__(self, out: Path, name: str, *, key_fields: str) -> None:
+        bars = key_fields.count("|")
+        record_keys: RecordKeys = {
+            "key": (lambda v: isinstance(v, str) and v.count("|") == bars, f"a '{key_fields}' string"),
+            "result": (lambda v: v is None or isinstance(v, dict), "a mapping or null (tracking lost)"),
+        }
+        out.mkdir(parents=True, exist_ok=True)
+        self._journal = Journal(
+            out / f"{name}.jsonl", record_keys=record_keys, repair=f"an editor (the journal is {name}.jsonl)"
+        )
+        self._done = {record["key"]: record["result"] for record in self._journal.records()}
+        self._journal.drop_torn_tail()
+
+    def result(self, key: str, run: Callable[[], dict[str, Any] | None]) -> dict[str, Any] | None:
+        """:return: the journalled result of ``key``, or ``run()``'s, journalled first"""
+        if key not in self._done:
+            self._done[key] = run()
+            self._journal.append({"key": key, "result": self._done[key]})
+        return self._done[key]
 
 
 #: the label of limo_py given the true calibration (:func:`with_true_calibration`)

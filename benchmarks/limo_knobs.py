@@ -19,12 +19,14 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 from _machine import machine_description
 from _odometry import (
     LIMO_TRUE_CALIBRATION,
+    RunJournal,
     add_calibration_argument,
     ensure_sequence,
     fitting_lengths,
@@ -35,18 +37,14 @@ from _odometry import (
 )
 from _page import add_page_arguments, write_pages
 
-from ga_tune.journal import Journal, RecordKeys
 from limo_py.config import LimoConfig
 from limo_py.kitti import KittiSequence
 from limo_py.pipeline import TrackingLostError, run_sequence
 from limo_py.synth import PRESETS, SensorRig
 
 NAME = "limo_knobs"
-#: a journal line: the run's key and its errors (null where limo_py lost tracking)
-RECORD_KEYS: RecordKeys = {
-    "key": (lambda v: isinstance(v, str) and v.count("|") == 4, "a 'sequence|frames|scale|method|seed' string"),
-    "result": (lambda v: v is None or isinstance(v, dict), "a mapping or null"),
-}
+#: what a journalled run's key is made of (its result: the run's errors, or null where limo_py lost tracking)
+KEY_FIELDS = "sequence|frames|scale|method|seed"
 HARD_PRESETS = ("00h", "05h", "04h", "01h")
 WORLD_SEED = 1
 #: the variants: the knobs each turns off (to the clean presets' values); "all knobs on" is the hard preset itself
@@ -126,11 +124,7 @@ def main(argv: list[str] | None = None) -> int:
         method for option, method in (("nominal", "limo_py"), ("true", LIMO_TRUE_CALIBRATION)) if option in args.calibration
     ]
     data, rig, out = Path(args.data), SensorRig(scale=args.scale), Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    # the project's journal: a line torn by a kill is skipped and cut before the next append
-    journal = Journal(out / f"{NAME}.jsonl", record_keys=RECORD_KEYS, repair=f"an editor (the journal is {NAME}.jsonl)")
-    done = {record["key"]: record["result"] for record in journal.records()}
-    journal.drop_torn_tail()
+    runs_done = RunJournal(out, NAME, key_fields=KEY_FIELDS)
     command = "python benchmarks/limo_knobs.py " + " ".join(argv if argv is not None else sys.argv[1:])
     load_before, started = load_average(), time.time()
     rendered: list[str] = []
@@ -153,10 +147,7 @@ def main(argv: list[str] | None = None) -> int:
                 runs = []
                 for seed in seeds:
                     key = f"{name}|{args.frames}|{args.scale}|{method}|{seed}"
-                    if key not in done:
-                        done[key] = measure(sequence, method, seed)
-                        journal.append({"key": key, "result": done[key]})
-                    runs.append(done[key])
+                    runs.append(runs_done.result(key, partial(measure, sequence, method, seed)))
                 if any(run is None for run in runs):
                     cells = "tracking lost | | | | "
                 else:

@@ -22,6 +22,7 @@ import dataclasses
 import json
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -29,10 +30,9 @@ from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_description  # noqa: E402
-from _odometry import ensure_sequence, fitting_lengths, kiss_icp_poses, load_average, odometry_errors  # noqa: E402
+from _odometry import RunJournal, ensure_sequence, fitting_lengths, kiss_icp_poses, load_average, odometry_errors  # noqa: E402
 from _page import add_page_arguments, write_pages  # noqa: E402
 
-from ga_tune.journal import Journal, RecordKeys  # noqa: E402
 from limo_py.config import LimoConfig  # noqa: E402
 from limo_py.kitti import KittiSequence  # noqa: E402
 from limo_py.pipeline import TrackingLostError, run_sequence  # noqa: E402
@@ -40,10 +40,8 @@ from limo_py.synth import PRESETS, SensorRig  # noqa: E402
 from limo_py.synth.writer import TRUTH_FILE  # noqa: E402
 
 NAME = "limo_mounting"
-RECORD_KEYS: RecordKeys = {
-    "key": (lambda v: isinstance(v, str) and v.count("|") == 5, "a 'sequence|frames|scale|tracker|mounting|seed' string"),
-    "result": (lambda v: v is None or isinstance(v, dict), "a mapping or null"),
-}
+#: what a journalled run's key is made of (its result: the run's errors, or null where limo_py lost tracking)
+KEY_FIELDS = "sequence|frames|scale|tracker|mounting|seed"
 PRESETS_MEASURED = ("00h", "05h", "04h")  # the goal's sequences: the hard ones but the highway
 MOUNTINGS = ("calib.txt", "true (and true clock)", "true rotation only", "true translation only", "true height only")
 TRACKERS: dict[str, dict[str, object]] = {
@@ -118,11 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.frames < 20:
         parser.error(f"--frames {args.frames}: the devkit's shortest segment needs at least 20 frames")
     data, rig, out = Path(args.data), SensorRig(scale=args.scale), Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    # the project's journal: a line torn by a kill is skipped and cut before the next append
-    journal = Journal(out / f"{NAME}.jsonl", record_keys=RECORD_KEYS, repair=f"an editor (the journal is {NAME}.jsonl)")
-    done = {record["key"]: record["result"] for record in journal.records()}
-    journal.drop_torn_tail()
+    runs_done = RunJournal(out, NAME, key_fields=KEY_FIELDS)
     command = "python benchmarks/limo_mounting.py " + " ".join(argv if argv is not None else sys.argv[1:])
     load_before, started = load_average(), time.time()
     rendered: list[str] = []
@@ -150,10 +144,7 @@ def main(argv: list[str] | None = None) -> int:
             runs = []
             for seed in seeds:
                 key = f"{name}|{args.frames}|{args.scale}|{tracker}|{mounting}|{seed}"
-                if key not in done:
-                    done[key] = measure(sequence, tracker, mounting, seed)
-                    journal.append({"key": key, "result": done[key]})
-                runs.append(done[key])
+                runs.append(runs_done.result(key, partial(measure, sequence, tracker, mounting, seed)))
             if any(run is None for run in runs):
                 cells = "tracking lost | | |"
             else:

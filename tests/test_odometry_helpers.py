@@ -1,6 +1,7 @@
 """The limo benchmarks' measurements: the true calibration of a hard render (``benchmarks/_odometry.py``), a track's
 error along its true flow (``benchmarks/limo_tracks.py``), the true depths and weighted track errors of
-``benchmarks/limo_shortfall.py``, and the parts of the mounting error of ``benchmarks/limo_mounting.py``."""
+``benchmarks/limo_shortfall.py``, the parts of the mounting error of ``benchmarks/limo_mounting.py``, and the journal of
+finished runs that limo_knobs and limo_mounting resume from."""
 
 from __future__ import annotations
 
@@ -15,10 +16,11 @@ from limo_py.kitti import KittiSequence
 
 pytest.importorskip("open3d")
 
-from benchmarks._odometry import with_true_calibration  # noqa: E402
+from benchmarks._odometry import RunJournal, with_true_calibration  # noqa: E402
 from benchmarks.limo_mounting import MOUNTINGS, mounting_error, mounting_variants  # noqa: E402
 from benchmarks.limo_shortfall import TrueDepths, flow_weighted_error  # noqa: E402
 from benchmarks.limo_tracks import along_flow_errors  # noqa: E402
+from ga_tune.errors import ConfigError  # noqa: E402
 from limo_py.synth import SensorRig, write_sequence  # noqa: E402
 from limo_py.synth.render import RaycastFrame, render_radiance  # noqa: E402
 
@@ -128,3 +130,29 @@ def test_each_mounting_variant_takes_only_its_part_from_the_truth():
         assert variants[name][1] == 0.0
         np.testing.assert_array_equal(variants[name][0][3], [0.0, 0.0, 0.0, 1.0])
     assert not np.shares_memory(variants["calib.txt"][0], nominal)
+
+
+def test_run_journal_runs_each_key_once_across_calls_and_refuses_a_foreign_line(tmp_path):
+    calls = []
+
+    def run():
+        calls.append(1)
+        return {"t_err": 0.5}
+
+    journal = RunJournal(tmp_path, "bench", key_fields="sequence|seed")
+    assert journal.result("00h|0", run) == {"t_err": 0.5}
+    assert journal.result("00h|1", lambda: None) is None  # tracking lost is a result too
+    again = RunJournal(tmp_path, "bench", key_fields="sequence|seed")
+    assert again.result("00h|0", run) == {"t_err": 0.5}
+    assert again.result("00h|1", run) is None
+    assert calls == [1]
+
+    with open(tmp_path / "bench.jsonl", "a") as log:
+        log.write('{"key": "00h|2", "result"')  # torn by a kill: cut, and that run runs again
+    assert RunJournal(tmp_path, "bench", key_fields="sequence|seed").result("00h|2", run) == {"t_err": 0.5}
+    assert calls == [1, 1]
+
+    with open(tmp_path / "bench.jsonl", "a") as log:
+        log.write('{"key": "00h", "result": null}\n')
+    with pytest.raises(ConfigError, match=r"line 4 is a record whose key is '00h', not a 'sequence\|seed' string"):
+        RunJournal(tmp_path, "bench", key_fields="sequence|seed")
