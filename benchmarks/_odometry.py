@@ -103,6 +103,25 @@ def add_calibration_argument(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
+def true_mounting(sequence: KittiSequence) -> tuple[np.ndarray, float]:
+    """
+    :return: a hard render's true lidar-to-camera transform and lidar clock offset (s), from its ``truth.json``
+    :raises FileNotFoundError: for a sequence without ``truth.json`` (a clean render: its ``calib.txt`` is the truth)
+    """
+    path = sequence.sequence_dir / TRUTH_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no true calibration (only renders with difficulty knobs on have one)")
+    truth = json.loads(path.read_text())
+    return np.array(truth["velo_to_cam"]), float(truth["lidar_time_offset_s"])
+
+
+def with_mounting(sequence: KittiSequence, velo_to_cam: np.ndarray) -> KittiSequence:
+    """:return: the sequence with ``velo_to_cam`` in place of ``calib.txt``'s mounting (the sequence is left alone)"""
+    mounted = copy.copy(sequence)
+    mounted.calibration = dataclasses.replace(sequence.calibration, velo_to_cam=velo_to_cam)
+    return mounted
+
+
 def with_true_calibration(sequence: KittiSequence) -> tuple[KittiSequence, dict[str, float]]:
     """
     A diagnosis, not what a user has: the sequence with the camera-lidar mounting of its ``truth.json`` in place of
@@ -110,13 +129,8 @@ def with_true_calibration(sequence: KittiSequence) -> tuple[KittiSequence, dict[
 
     :raises FileNotFoundError: for a sequence without ``truth.json`` (a clean render: its ``calib.txt`` is the truth)
     """
-    path = sequence.sequence_dir / TRUTH_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no true calibration (only renders with difficulty knobs on have one)")
-    truth = json.loads(path.read_text())
-    corrected = copy.copy(sequence)
-    corrected.calibration = dataclasses.replace(sequence.calibration, velo_to_cam=np.array(truth["velo_to_cam"]))
-    return corrected, {"depth.lidar_time_offset_s": float(truth["lidar_time_offset_s"])}
+    velo_to_cam, clock_s = true_mounting(sequence)
+    return with_mounting(sequence, velo_to_cam), {"depth.lidar_time_offset_s": clock_s}
 
 
 def load_average() -> str:

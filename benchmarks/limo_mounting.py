@@ -17,9 +17,6 @@ command runs again; sequences are rendered once into ``--data`` and reused.
 from __future__ import annotations
 
 import argparse
-import copy
-import dataclasses
-import json
 import sys
 import time
 from functools import partial
@@ -30,14 +27,22 @@ from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_description  # noqa: E402
-from _odometry import RunJournal, ensure_sequence, fitting_lengths, kiss_icp_poses, load_average, odometry_errors  # noqa: E402
+from _odometry import (  # noqa: E402
+    RunJournal,
+    ensure_sequence,
+    fitting_lengths,
+    kiss_icp_poses,
+    load_average,
+    odometry_errors,
+    true_mounting,
+    with_mounting,
+)
 from _page import add_page_arguments, write_pages  # noqa: E402
 
 from limo_py.config import LimoConfig  # noqa: E402
 from limo_py.kitti import KittiSequence  # noqa: E402
 from limo_py.pipeline import TrackingLostError, run_sequence  # noqa: E402
 from limo_py.synth import PRESETS, SensorRig  # noqa: E402
-from limo_py.synth.writer import TRUTH_FILE  # noqa: E402
 
 NAME = "limo_mounting"
 #: what a journalled run's key is made of (its result: the run's errors, or null where limo_py lost tracking)
@@ -89,12 +94,8 @@ def measure(sequence: KittiSequence, tracker: str, mounting: str, seed: int) -> 
     if tracker == "KISS-ICP":
         poses, seconds = kiss_icp_poses(sequence, deskew=False)
         return {**odometry_errors(truth, poses, fitting_lengths(truth)), "seconds": seconds}
-    known = json.loads((sequence.sequence_dir / TRUTH_FILE).read_text())
-    velo_to_cam, clock_s = mounting_variants(
-        sequence.calibration.velo_to_cam, np.array(known["velo_to_cam"]), float(known["lidar_time_offset_s"])
-    )[mounting]
-    given = copy.copy(sequence)
-    given.calibration = dataclasses.replace(sequence.calibration, velo_to_cam=velo_to_cam)
+    velo_to_cam, clock_s = mounting_variants(sequence.calibration.velo_to_cam, *true_mounting(sequence))[mounting]
+    given = with_mounting(sequence, velo_to_cam)
     config = LimoConfig().replace(seed=seed, **TRACKERS[tracker], **{"depth.lidar_time_offset_s": clock_s})
     try:
         poses, stats = run_sequence(given, config, progress=False)
@@ -131,12 +132,12 @@ def main(argv: list[str] | None = None) -> int:
             data, preset, seed=args.world_seed, frames=args.frames, rig=rig, name=name, rendered=rendered
         )
         if not errors:
-            known = json.loads((sequence.sequence_dir / TRUTH_FILE).read_text())
-            rotation, translation = mounting_error(sequence.calibration.velo_to_cam, np.array(known["velo_to_cam"]))
+            true, clock_s = true_mounting(sequence)
+            rotation, translation = mounting_error(sequence.calibration.velo_to_cam, true)
             errors = [
                 f"rotation {', '.join(f'{a} {v:+.3f}' for a, v in zip(('pitch', 'yaw', 'roll'), rotation))} deg",
                 f"translation {', '.join(f'{a} {100 * v:+.2f}' for a, v in zip('xyz', translation))} cm",
-                f"lidar clock {1000 * known['lidar_time_offset_s']:+.1f} ms",
+                f"lidar clock {1000 * clock_s:+.1f} ms",
             ]
         runs_of = [("KISS-ICP", "calib.txt", [0])]
         runs_of += [(tracker, mounting, args.seeds) for tracker in TRACKERS for mounting in MOUNTINGS]
